@@ -408,13 +408,13 @@ fn compile(robot: &urdf_rs::Robot) -> Result<LegModel, ModelError> {
         children.entry(joint.parent.link.as_str()).or_default().push(joint);
     }
     for link in &robot.links {
-        if let Some(js) = parent_of.get(link.name.as_str()) {
-            if js.len() > 1 {
-                return Err(ModelError::SeveralParents {
-                    link: link.name.clone(),
-                    joints: js.iter().map(|j| j.name.clone()).collect(),
-                });
-            }
+        if let Some(js) = parent_of.get(link.name.as_str())
+            && js.len() > 1
+        {
+            return Err(ModelError::SeveralParents {
+                link: link.name.clone(),
+                joints: js.iter().map(|j| j.name.clone()).collect(),
+            });
         }
     }
     let roots: Vec<&urdf_rs::Link> =

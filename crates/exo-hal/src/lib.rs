@@ -147,7 +147,7 @@ mod tests {
         assert_eq!(clock.now(), Duration::ZERO);
         clock.advance(Duration::from_millis(10));
         clock.advance(Duration::from_millis(1));
-        assert_eq!((&clock).now(), Duration::from_millis(11));
+        assert_eq!(clock.now(), Duration::from_millis(11));
     }
 
     #[test]

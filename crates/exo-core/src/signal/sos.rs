@@ -42,7 +42,7 @@ impl Sos {
 
     /// Builds from a row-major `(n_sections, 6)` buffer, as a numpy array is laid out.
     pub fn from_flat(flat: &[f64]) -> Result<Self, SignalError> {
-        if flat.len() % 6 != 0 {
+        if !flat.len().is_multiple_of(6) {
             return Err(SignalError::InvalidCount {
                 name: "sos.len()",
                 value: flat.len(),

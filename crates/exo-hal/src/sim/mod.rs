@@ -31,7 +31,7 @@ pub mod session;
 pub mod subject;
 
 use core::time::Duration;
-use std::rc::Rc;
+use std::sync::Arc;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -333,7 +333,7 @@ mod stream {
 #[derive(Debug)]
 pub struct Simulator {
     config: SimConfig,
-    ports: Rc<Ports>,
+    ports: Arc<Ports>,
     plan: MotionPlan,
     body: Body,
     activation_map: ActivationMap,
@@ -384,7 +384,7 @@ impl Simulator {
         let mut plan = MotionPlan::new(config.motion, seed);
         let start = plan.sample(0.0);
         let actuator = config.device_worn.then(|| ActuatorModel::new(config.actuator, config.moment_arm, start.posture.knee_flexion));
-        let ports = Rc::new(Ports::new());
+        let ports = Arc::new(Ports::new());
         if !config.device_worn {
             ports.load_cell.error.set(Some(ErrorKind::Disconnected));
             ports.actuator.state.error.set(Some(ErrorKind::Disconnected));
@@ -491,10 +491,10 @@ impl Simulator {
         let theta = sample.posture.knee_flexion;
         let mut tension = 0.0;
         if let Some(act) = &mut self.actuator {
-            if !unresponsive {
-                if let Some(command) = self.ports.actuator.pending.take() {
-                    act.set_command(command);
-                }
+            if !unresponsive
+                && let Some(command) = self.ports.actuator.pending.take()
+            {
+                act.set_command(command);
             }
             act.set_faults(flags);
             self.truth.actuator = act.step(DT, self.theta, theta);
@@ -503,7 +503,7 @@ impl Simulator {
         self.theta = theta;
         self.tick += 1;
         self.ports.time.set(now);
-        let sensors = self.tick % u64::from(self.config.sensor_divisor) == 0;
+        let sensors = self.tick.is_multiple_of(u64::from(self.config.sensor_divisor));
         self.truth.time = t;
         self.truth.knee_flexion_rate = sample.knee_flexion_rate;
         self.observe(sample.posture, tension, sensors)?;

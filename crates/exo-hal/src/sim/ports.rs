@@ -1,13 +1,13 @@
 //! The simulated devices: handles that implement the device traits on the simulator's output
 //! registers. The simulator writes each sensor's latest sample (or its fault) into a port after
 //! every step, and reads the actuator's pending command before the next; the handles read and
-//! write those ports through `Cell`s, without locks or allocation. Handles share the ports
-//! through an `Rc`, so they can be moved into a runtime independently of the simulator (on one
-//! thread, as on the device's real-time core).
+//! write those ports through [`Register`]s, without allocation. Handles share the ports through
+//! an `Arc` and are `Send`, so a runtime can move them to different threads as it would real
+//! drivers: the IMUs and shoe sensors to the 100 Hz control thread, the load cell and the drive
+//! to the 1 kHz force-loop thread, while the simulator advances on its own schedule.
 
-use core::cell::Cell;
 use core::time::Duration;
-use std::rc::Rc;
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use exo_core::imu::EulerYpr;
 use exo_core::kinematics::Wrench;
@@ -34,16 +34,46 @@ impl crate::Error for SimDeviceError {
     }
 }
 
+/// One value shared between the simulator and a device handle: a `Copy` value behind a mutex
+/// held only for the copy (uncontended in lock-step use; never held across a call). A poisoned
+/// lock is still read: the value is plain data and always whole.
+#[derive(Debug)]
+pub(crate) struct Register<T: Copy>(Mutex<T>);
+
+impl<T: Copy> Register<T> {
+    pub(crate) const fn new(value: T) -> Self {
+        Self(Mutex::new(value))
+    }
+
+    fn lock(&self) -> MutexGuard<'_, T> {
+        self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    pub(crate) fn get(&self) -> T {
+        *self.lock()
+    }
+
+    pub(crate) fn set(&self, value: T) {
+        *self.lock() = value;
+    }
+}
+
+impl<T: Copy> Register<Option<T>> {
+    pub(crate) fn take(&self) -> Option<T> {
+        self.lock().take()
+    }
+}
+
 /// One sensor's output register.
 #[derive(Debug)]
 pub(crate) struct SensorPort<T: Copy> {
-    pub(crate) latest: Cell<Option<Stamped<T>>>,
-    pub(crate) error: Cell<Option<ErrorKind>>,
+    pub(crate) latest: Register<Option<Stamped<T>>>,
+    pub(crate) error: Register<Option<ErrorKind>>,
 }
 
 impl<T: Copy> SensorPort<T> {
     fn new() -> Self {
-        Self { latest: Cell::new(None), error: Cell::new(None) }
+        Self { latest: Register::new(None), error: Register::new(None) }
     }
 
     fn read(&self, device: &'static str) -> Result<Stamped<T>, SimDeviceError> {
@@ -58,14 +88,14 @@ impl<T: Copy> SensorPort<T> {
 /// The actuator's registers.
 #[derive(Debug)]
 pub(crate) struct ActuatorPort {
-    pub(crate) pending: Cell<Option<ActuatorCommand>>,
+    pub(crate) pending: Register<Option<ActuatorCommand>>,
     pub(crate) state: SensorPort<ActuatorState>,
 }
 
 /// All registers of the simulated device.
 #[derive(Debug)]
 pub(crate) struct Ports {
-    pub(crate) time: Cell<Duration>,
+    pub(crate) time: Register<Duration>,
     pub(crate) imus: [SensorPort<EulerYpr>; 4],
     pub(crate) wrench_front: SensorPort<Wrench>,
     pub(crate) wrench_rear: SensorPort<Wrench>,
@@ -76,12 +106,12 @@ pub(crate) struct Ports {
 impl Ports {
     pub(crate) fn new() -> Self {
         Self {
-            time: Cell::new(Duration::ZERO),
+            time: Register::new(Duration::ZERO),
             imus: [SensorPort::new(), SensorPort::new(), SensorPort::new(), SensorPort::new()],
             wrench_front: SensorPort::new(),
             wrench_rear: SensorPort::new(),
             load_cell: SensorPort::new(),
-            actuator: ActuatorPort { pending: Cell::new(None), state: SensorPort::new() },
+            actuator: ActuatorPort { pending: Register::new(None), state: SensorPort::new() },
         }
     }
 }
@@ -89,7 +119,7 @@ impl Ports {
 /// The simulation's clock: the simulated time of the last step.
 #[derive(Debug, Clone)]
 pub struct SimClock {
-    ports: Rc<Ports>,
+    ports: Arc<Ports>,
 }
 
 impl Clock for SimClock {
@@ -101,7 +131,7 @@ impl Clock for SimClock {
 /// A simulated IMU.
 #[derive(Debug, Clone)]
 pub struct SimImu {
-    ports: Rc<Ports>,
+    ports: Arc<Ports>,
     site: ImuSite,
 }
 
@@ -125,7 +155,7 @@ impl OrientationSensor for SimImu {
 /// A simulated 6-axis FT sensor.
 #[derive(Debug, Clone)]
 pub struct SimWrenchSensor {
-    ports: Rc<Ports>,
+    ports: Arc<Ports>,
     front: bool,
 }
 
@@ -146,7 +176,7 @@ impl WrenchSensor for SimWrenchSensor {
 /// The simulated load cell.
 #[derive(Debug, Clone)]
 pub struct SimLoadCell {
-    ports: Rc<Ports>,
+    ports: Arc<Ports>,
 }
 
 impl ErrorType for SimLoadCell {
@@ -162,7 +192,7 @@ impl LoadCell for SimLoadCell {
 /// The simulated tendon actuator.
 #[derive(Debug, Clone)]
 pub struct SimActuator {
-    ports: Rc<Ports>,
+    ports: Arc<Ports>,
 }
 
 const ACTUATOR: &str = "tendon actuator";
@@ -204,15 +234,15 @@ pub struct SimDevices {
 }
 
 impl SimDevices {
-    pub(crate) fn new(ports: &Rc<Ports>) -> Self {
-        let imu = |site| SimImu { ports: Rc::clone(ports), site };
+    pub(crate) fn new(ports: &Arc<Ports>) -> Self {
+        let imu = |site| SimImu { ports: Arc::clone(ports), site };
         Self {
-            clock: SimClock { ports: Rc::clone(ports) },
+            clock: SimClock { ports: Arc::clone(ports) },
             imus: ImuSite::ALL.map(imu),
-            wrench_front: SimWrenchSensor { ports: Rc::clone(ports), front: true },
-            wrench_rear: SimWrenchSensor { ports: Rc::clone(ports), front: false },
-            load_cell: SimLoadCell { ports: Rc::clone(ports) },
-            actuator: SimActuator { ports: Rc::clone(ports) },
+            wrench_front: SimWrenchSensor { ports: Arc::clone(ports), front: true },
+            wrench_rear: SimWrenchSensor { ports: Arc::clone(ports), front: false },
+            load_cell: SimLoadCell { ports: Arc::clone(ports) },
+            actuator: SimActuator { ports: Arc::clone(ports) },
         }
     }
 }

@@ -173,26 +173,26 @@ pub fn record(
             emg.line(format_args!("{:.3},{:.1}", truth.time, truth.emg_uv))?;
             n_emg += 1;
             let first_emg = *first_emg.get_or_insert(truth.time);
-            if truth.sensors_sampled {
-                if let Some(t) = &mut truth_csv {
-                    t.line(format_args!(
-                        "{:.3},{:.5},{:.5},{:.5},{:.3}",
-                        truth.time,
-                        truth.activation,
-                        truth.fatigue,
-                        truth.body.knee.flexion,
-                        truth.body.knee.tau_kf
-                    ))?;
-                }
+            if truth.sensors_sampled
+                && let Some(t) = &mut truth_csv
+            {
+                t.line(format_args!(
+                    "{:.3},{:.5},{:.5},{:.5},{:.3}",
+                    truth.time,
+                    truth.activation,
+                    truth.fatigue,
+                    truth.body.knee.flexion,
+                    truth.body.knee.tau_kf
+                ))?;
             }
             // The control tick before this step read the sensors sampled at its start.
             // Knee samples lie within the EMG's time span.
             let tick = session.last_tick().filter(|k| (k.time - (truth.time - DT)).abs() < 0.5 * DT && k.time >= first_emg);
-            if let Some(tick) = tick {
-                if let Some(k) = tick.knee {
-                    knee.line(format_args!("{:.3},{:.5},{:.3},{:.3}", tick.time, k.flexion, k.tau_kf, k.tau_hat))?;
-                    n_knee += 1;
-                }
+            if let Some(tick) = tick
+                && let Some(k) = tick.knee
+            {
+                knee.line(format_args!("{:.3},{:.5},{:.3},{:.3}", tick.time, k.flexion, k.tau_kf, k.tau_hat))?;
+                n_knee += 1;
             }
         }
         summary.bytes += emg.finish()? + knee.finish()?;

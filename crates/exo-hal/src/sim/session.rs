@@ -261,7 +261,7 @@ impl Session {
     /// reference, one force-loop period, one simulator step. Allocation-free.
     pub fn step<L: FnMut(&ControlInput) -> f64>(&mut self, law: &mut L) -> Result<&Truth, SessionError> {
         let tick = (self.sim.truth().time / DT).round() as u64;
-        if tick % u64::from(self.settings.control_divisor) == 0 {
+        if tick.is_multiple_of(u64::from(self.settings.control_divisor)) {
             let time = self.sim.truth().time;
             let knee = self.sense();
             self.feedforward(knee.as_ref());
