@@ -5,6 +5,7 @@
 
 use crate::error::{GprError, PredictError};
 use crate::kernel::MAX_INPUTS;
+use crate::linalg::check_non_negative;
 
 /// The axis-aligned box spanned by the training inputs (raw units), per input.
 #[derive(Debug, Clone, PartialEq)]
@@ -116,18 +117,7 @@ impl Default for FallbackPolicy {
 impl FallbackPolicy {
     /// Checks the policy against a model whose smallest possible std is `noise_floor`.
     pub(crate) fn validate(&self, noise_floor: f64) -> Result<(), GprError> {
-        if !self.box_margin.is_finite() {
-            return Err(GprError::NonFiniteValue {
-                field: "fallback.box_margin",
-                value: self.box_margin,
-            });
-        }
-        if self.box_margin < 0.0 {
-            return Err(GprError::Negative {
-                field: "fallback.box_margin",
-                value: self.box_margin,
-            });
-        }
+        check_non_negative("fallback.box_margin", self.box_margin)?;
         if let Some(max_std) = self.max_std {
             if !max_std.is_finite() {
                 return Err(GprError::NonFiniteValue {

@@ -19,10 +19,13 @@
 use nalgebra::DMatrix;
 
 use crate::error::{GprError, PredictError};
-use crate::estimate::{ActivationModel, FallbackPolicy, TrainingBox, scaled_query};
-use crate::kernel::{Kernel, KernelFamily, MAX_INPUTS};
-use crate::linalg::{check_finite, dot, forward_substitute, packed_len};
+use crate::estimate::{ActivationModel, FallbackPolicy, TrainingBox};
+use crate::kernel::{Kernel, MAX_INPUTS};
+use crate::linalg::{
+    check_finite, check_non_negative, check_packed_factor, dot, forward_substitute, packed_len,
+};
 use crate::meta::{ModelMeta, OutputNormalization};
+use crate::points::{ScaledPoints, noise_floor_std};
 use crate::spectral::{PROBES, Spectral};
 
 /// Training points evaluated per block of the kernel row (stack buffer in `predict_mean`).
@@ -53,11 +56,8 @@ pub struct ExactParts {
 #[derive(Debug, Clone)]
 pub struct GprModel {
     parts: ExactParts,
-    n: usize,
-    length_scale: [f64; MAX_INPUTS],
-    /// Training inputs divided by the length scales, column-major (`d` blocks of `n`), so the
-    /// kernel row is computed with contiguous, vectorizable loops.
-    x_scaled: Vec<f64>,
+    /// The training inputs divided by the length scales.
+    x_scaled: ScaledPoints,
     training_box: TrainingBox,
     policy: FallbackPolicy,
     /// Lower Cholesky factor of `K + (sigma_n^2 + reg) I`, packed row-major: row `i` holds its
@@ -119,19 +119,8 @@ impl GprModel {
     /// allocates the prediction scratch. O(n^3): about 1.5 s for n = 1000.
     pub fn new(parts: ExactParts) -> Result<Self, GprError> {
         let d = parts.n_inputs;
-        parts.kernel.check_inputs(d)?;
-        if parts.x_train.is_empty() {
-            return Err(GprError::Empty { field: "x_train" });
-        }
-        if !parts.x_train.len().is_multiple_of(d) {
-            return Err(GprError::Length {
-                field: "x_train",
-                expected: (parts.x_train.len() / d + 1) * d,
-                found: parts.x_train.len(),
-            });
-        }
-        let n = parts.x_train.len() / d;
-        check_finite("x_train", &parts.x_train)?;
+        let x_scaled = ScaledPoints::new(&parts.kernel, "x_train", &parts.x_train, d)?;
+        let n = x_scaled.len();
         for (field, v) in [("y_train", &parts.y_train), ("alpha", &parts.alpha)] {
             if v.len() != n {
                 return Err(GprError::Length {
@@ -143,34 +132,11 @@ impl GprModel {
             check_finite(field, v)?;
         }
         parts.output.validate()?;
-        if !parts.regularization.is_finite() {
-            return Err(GprError::NonFiniteValue {
-                field: "regularization",
-                value: parts.regularization,
-            });
-        }
-        if parts.regularization < 0.0 {
-            return Err(GprError::Negative {
-                field: "regularization",
-                value: parts.regularization,
-            });
-        }
+        check_non_negative("regularization", parts.regularization)?;
         parts.meta.validate(d)?;
 
-        let mut length_scale = [1.0; MAX_INPUTS];
-        for (j, l) in length_scale.iter_mut().enumerate().take(d) {
-            *l = parts.kernel.length_scale_of(j);
-        }
-        let mut x_scaled = vec![0.0; n * d];
-        for i in 0..n {
-            for j in 0..d {
-                x_scaled[j * n + i] = parts.x_train[i * d + j] / length_scale[j];
-            }
-        }
         let training_box = TrainingBox::of_rows(&parts.x_train, d);
         let mut model = Self {
-            n,
-            length_scale,
             x_scaled,
             training_box,
             policy: FallbackPolicy::default(),
@@ -219,27 +185,17 @@ impl GprModel {
     /// The kernel row `c * base(x, X)` at the query (already divided by the length scales),
     /// into `out` (length n).
     fn kernel_row(&self, q: &[f64; MAX_INPUTS], out: &mut [f64]) {
-        kernel_row(
-            &self.parts.kernel,
-            &self.x_scaled,
-            self.parts.n_inputs,
-            q,
-            out,
-        );
+        kernel_row(&self.parts.kernel, &self.x_scaled, q, out);
     }
 
     /// `K = c * base(X, X)` (no noise), computed as the kernel rows of queries are, so it is
     /// exactly symmetric and the diagonal is exactly `c`.
     fn kernel_matrix(&self) -> DMatrix<f64> {
-        let (n, d) = (self.n, self.parts.n_inputs);
+        let n = self.x_scaled.len();
         let mut k = DMatrix::zeros(n, n);
-        let mut q = [0.0; MAX_INPUTS];
         for i in 0..n {
-            for (j, v) in q.iter_mut().enumerate().take(d) {
-                *v = self.x_scaled[j * n + i];
-            }
             // Column i of the symmetric matrix is contiguous in nalgebra's column-major storage.
-            self.kernel_row(&q, k.column_mut(i).as_mut_slice());
+            self.kernel_row(&self.x_scaled.point(i), k.column_mut(i).as_mut_slice());
         }
         k
     }
@@ -250,15 +206,16 @@ impl GprModel {
         const PRIMES: [usize; MAX_INPUTS] = [2, 3, 5, 7, 11, 13, 17, 19];
         let d = self.parts.n_inputs;
         let (lo, hi) = (self.training_box.min(), self.training_box.max());
+        let length_scale = self.x_scaled.length_scale();
         (0..PROBES)
             .map(|i| {
                 let mut q = [0.0; MAX_INPUTS];
                 for j in 0..d {
                     let width = hi[j] - lo[j];
                     let x = lo[j] - 0.5 * width + 2.0 * width * halton(i + 1, PRIMES[j]);
-                    q[j] = x / self.length_scale[j];
+                    q[j] = x / length_scale[j];
                 }
-                let mut row = vec![0.0; self.n];
+                let mut row = vec![0.0; self.x_scaled.len()];
                 self.kernel_row(&q, &mut row);
                 row
             })
@@ -271,34 +228,13 @@ impl GprModel {
     /// entrywise (a backward-stable factorization is within `n u (c + sigma^2)`; a factor of
     /// another model or of a misread kernel is off by O(c)). O(n^3 / 6).
     pub fn check_cholesky_factor(&self, packed: &[f64]) -> Result<(), GprError> {
-        let n = self.n;
-        if packed.len() != packed_len(n) {
-            return Err(GprError::Length {
-                field: "cholesky_lower",
-                expected: packed_len(n),
-                found: packed.len(),
-            });
-        }
-        check_finite("cholesky_lower", packed)?;
-        for i in 0..n {
-            let diag = packed[packed_len(i) + i];
-            if diag <= 0.0 {
-                return Err(GprError::CholeskyDiagonal {
-                    index: i,
-                    value: diag,
-                });
-            }
-        }
+        let n = self.x_scaled.len();
+        check_packed_factor("cholesky_lower", packed, n)?;
         let s2 = self.noise_variance();
         let tolerance = 1e-9 * (self.parts.kernel.amplitude() + s2);
-        let d = self.parts.n_inputs;
         let mut row = vec![0.0; n];
-        let mut q = [0.0; MAX_INPUTS];
         for i in 0..n {
-            for (j, v) in q.iter_mut().enumerate().take(d) {
-                *v = self.x_scaled[j * n + i];
-            }
-            self.kernel_row(&q, &mut row);
+            self.kernel_row(&self.x_scaled.point(i), &mut row);
             row[i] += s2;
             let li = &packed[packed_len(i)..packed_len(i) + i + 1];
             for (j, &kij) in row.iter().enumerate().take(i + 1) {
@@ -350,18 +286,7 @@ impl GprModel {
         }
         check_finite("x_train", &x)?;
         check_finite("y", y)?;
-        if !regularization.is_finite() {
-            return Err(GprError::NonFiniteValue {
-                field: "regularization",
-                value: regularization,
-            });
-        }
-        if regularization < 0.0 {
-            return Err(GprError::Negative {
-                field: "regularization",
-                value: regularization,
-            });
-        }
+        check_non_negative("regularization", regularization)?;
         let output = if normalize_y {
             OutputNormalization::of_targets(y)
         } else {
@@ -409,7 +334,7 @@ impl GprModel {
 
     /// Number of training points.
     pub fn n_train(&self) -> usize {
-        self.n
+        self.x_scaled.len()
     }
 
     /// Names, units and provenance.
@@ -424,7 +349,7 @@ impl GprModel {
 
     /// The smallest std the model can predict: the white noise, in output units.
     pub fn noise_floor_std(&self) -> f64 {
-        (self.parts.kernel.noise_level() * self.parts.output.y_std * self.parts.output.y_std).sqrt()
+        noise_floor_std(&self.parts.kernel, &self.parts.output)
     }
 
     /// Sets when estimates are flagged as outside the training data.
@@ -436,22 +361,15 @@ impl GprModel {
 
     /// The predictive mean at `x` (eq 18), without allocating.
     pub fn predict_mean(&self, x: &[f64]) -> Result<f64, PredictError> {
-        let d = self.parts.n_inputs;
-        let q = scaled_query(x, d, &self.length_scale)?;
+        let q = self.x_scaled.query(x)?;
         let alpha = &self.parts.alpha;
-        let family = self.parts.kernel.family();
-        let mut buf = [0.0; BLOCK];
         let mut acc = [0.0; BLOCK];
-        let mut start = 0;
-        while start < self.n {
-            let len = BLOCK.min(self.n - start);
-            let k = &mut buf[..len];
-            correlations(family, &self.x_scaled, self.n, d, &q, start, k);
-            for ((a, &kv), &w) in acc.iter_mut().zip(k.iter()).zip(&alpha[start..start + len]) {
-                *a += kv * w;
-            }
-            start += len;
-        }
+        self.x_scaled
+            .correlation_blocks::<BLOCK>(self.parts.kernel.family(), &q, |start, k| {
+                for ((a, &kv), &w) in acc.iter_mut().zip(k).zip(&alpha[start..start + k.len()]) {
+                    *a += kv * w;
+                }
+            });
         let s: f64 = acc.iter().sum::<f64>() * self.parts.kernel.amplitude();
         Ok(self.parts.output.y_std * s + self.parts.output.y_mean)
     }
@@ -461,7 +379,7 @@ impl GprModel {
     /// The std comes from the certified eigenbasis when the model has one ([`Self::std_method`])
     /// and the certificate holds for `x`, otherwise from the Cholesky factor.
     pub fn predict_mean_std(&mut self, x: &[f64]) -> Result<(f64, f64), PredictError> {
-        let q = scaled_query(x, self.parts.n_inputs, &self.length_scale)?;
+        let q = self.x_scaled.query(x)?;
         let mean = self.fill_kernel_row(&q);
         let y_std = self.parts.output.y_std;
         if let Some(spectral) = &mut self.spectral {
@@ -477,7 +395,7 @@ impl GprModel {
     /// [`Self::std_method`] is (the reference the eigenbasis is certified against). No
     /// allocation.
     pub fn predict_mean_std_exact(&mut self, x: &[f64]) -> Result<(f64, f64), PredictError> {
-        let q = scaled_query(x, self.parts.n_inputs, &self.length_scale)?;
+        let q = self.x_scaled.query(x)?;
         let mean = self.fill_kernel_row(&q);
         Ok((mean, self.cholesky_std()))
     }
@@ -500,7 +418,7 @@ impl GprModel {
     #[inline]
     fn fill_kernel_row(&mut self, q: &[f64; MAX_INPUTS]) -> f64 {
         let p = &self.parts;
-        kernel_row(&p.kernel, &self.x_scaled, p.n_inputs, q, &mut self.scratch);
+        kernel_row(&p.kernel, &self.x_scaled, q, &mut self.scratch);
         p.output.y_std * dot(&self.scratch, &p.alpha) + p.output.y_mean
     }
 
@@ -533,56 +451,13 @@ impl ActivationModel for GprModel {
     }
 }
 
-/// The kernel row `c * base(q, X)` for all `out.len()` training points (column-major scaled
-/// inputs, `q` scaled too).
+/// The kernel row `c * base(q, X)` for all `out.len()` training points (`q` scaled).
 #[inline(always)]
-fn kernel_row(kernel: &Kernel, x_scaled: &[f64], d: usize, q: &[f64; MAX_INPUTS], out: &mut [f64]) {
-    let n = out.len();
-    correlations(kernel.family(), x_scaled, n, d, q, 0, out);
+fn kernel_row(kernel: &Kernel, x_scaled: &ScaledPoints, q: &[f64; MAX_INPUTS], out: &mut [f64]) {
+    x_scaled.correlations(kernel.family(), q, 0, out);
     let amplitude = kernel.amplitude();
     for v in out.iter_mut() {
         *v *= amplitude;
-    }
-}
-
-/// Correlations `k(q, x_i) / c` for `i` in `start..start + out.len()`, from column-major scaled
-/// inputs. The squared distance sums inputs in order, as `scipy.spatial.distance.cdist` does.
-#[inline(always)]
-pub(crate) fn correlations(
-    family: KernelFamily,
-    x_scaled: &[f64],
-    n: usize,
-    d: usize,
-    q: &[f64; MAX_INPUTS],
-    start: usize,
-    out: &mut [f64],
-) {
-    let len = out.len();
-    let first = &x_scaled[start..start + len];
-    for (o, &c) in out.iter_mut().zip(first) {
-        let diff = q[0] - c;
-        *o = diff * diff;
-    }
-    for (j, &qj) in q.iter().enumerate().take(d).skip(1) {
-        let col = &x_scaled[j * n + start..j * n + start + len];
-        for (o, &c) in out.iter_mut().zip(col) {
-            let diff = qj - c;
-            *o += diff * diff;
-        }
-    }
-    match family {
-        KernelFamily::Rbf => out
-            .iter_mut()
-            .for_each(|r2| *r2 = KernelFamily::Rbf.correlation(*r2)),
-        KernelFamily::Matern12 => out
-            .iter_mut()
-            .for_each(|r2| *r2 = KernelFamily::Matern12.correlation(*r2)),
-        KernelFamily::Matern32 => out
-            .iter_mut()
-            .for_each(|r2| *r2 = KernelFamily::Matern32.correlation(*r2)),
-        KernelFamily::Matern52 => out
-            .iter_mut()
-            .for_each(|r2| *r2 = KernelFamily::Matern52.correlation(*r2)),
     }
 }
 

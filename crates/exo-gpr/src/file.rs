@@ -76,24 +76,12 @@ impl AnyModel {
 impl GprModel {
     /// Reads an exact model file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelFileError> {
-        match AnyModel::load(path)? {
-            AnyModel::Exact(m) => Ok(m),
-            AnyModel::Sparse(_) => Err(ModelFileError::WrongModelKind {
-                found: "sparse",
-                expected: "exact",
-            }),
-        }
+        of_kind(AnyModel::load(path)?)
     }
 
     /// Parses the contents of an exact model file.
     pub fn from_json_bytes(bytes: &[u8]) -> Result<Self, ModelFileError> {
-        match AnyModel::from_json_bytes(bytes)? {
-            AnyModel::Exact(m) => Ok(m),
-            AnyModel::Sparse(_) => Err(ModelFileError::WrongModelKind {
-                found: "sparse",
-                expected: "exact",
-            }),
-        }
+        of_kind(AnyModel::from_json_bytes(bytes)?)
     }
 
     /// The model file contents.
@@ -103,20 +91,13 @@ impl GprModel {
 
     /// Kernel, inputs, output, training box, provenance and `n_train`, without the arrays.
     pub fn summary(&self) -> Value {
-        let p = self.parts();
-        let mut v = serde_json::to_value(common(
-            &p.kernel,
-            &p.meta,
-            &p.output,
-            ActivationModel::training_box(self),
-            "exact",
-        ))
-        .unwrap_or(Value::Null);
-        if let Value::Object(map) = &mut v {
-            map.insert("n_train".into(), self.n_train().into());
-            map.insert("regularization".into(), p.regularization.into());
-        }
-        v
+        summary(
+            self.head(),
+            [
+                ("n_train", self.n_train().into()),
+                ("regularization", self.parts().regularization.into()),
+            ],
+        )
     }
 
     /// Writes the model file (to a temporary file first, then renamed, so a crash never leaves a
@@ -129,24 +110,12 @@ impl GprModel {
 impl SparseGprModel {
     /// Reads a sparse model file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelFileError> {
-        match AnyModel::load(path)? {
-            AnyModel::Sparse(m) => Ok(m),
-            AnyModel::Exact(_) => Err(ModelFileError::WrongModelKind {
-                found: "exact",
-                expected: "sparse",
-            }),
-        }
+        of_kind(AnyModel::load(path)?)
     }
 
     /// Parses the contents of a sparse model file.
     pub fn from_json_bytes(bytes: &[u8]) -> Result<Self, ModelFileError> {
-        match AnyModel::from_json_bytes(bytes)? {
-            AnyModel::Sparse(m) => Ok(m),
-            AnyModel::Exact(_) => Err(ModelFileError::WrongModelKind {
-                found: "exact",
-                expected: "sparse",
-            }),
-        }
+        of_kind(AnyModel::from_json_bytes(bytes)?)
     }
 
     /// The model file contents.
@@ -158,26 +127,79 @@ impl SparseGprModel {
     /// the arrays.
     pub fn summary(&self) -> Value {
         let p = self.parts();
-        let mut v = serde_json::to_value(common(
-            &p.kernel,
-            &p.meta,
-            &p.output,
-            &p.training_box,
-            "sparse",
-        ))
-        .unwrap_or(Value::Null);
-        if let Value::Object(map) = &mut v {
-            map.insert("n_train".into(), p.n_train.into());
-            map.insert("n_inducing".into(), self.n_inducing().into());
-            map.insert("noise_variance".into(), p.noise_variance.into());
-        }
-        v
+        summary(
+            self.head(),
+            [
+                ("n_train", p.n_train.into()),
+                ("n_inducing", self.n_inducing().into()),
+                ("noise_variance", p.noise_variance.into()),
+            ],
+        )
     }
 
     /// Writes the model file (temporary file, then rename).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ModelFileError> {
         write(path.as_ref(), &self.to_json_string())
     }
+}
+
+/// What the file functions need to know of one model kind.
+trait Kind: Sized {
+    /// The payload's `model` field.
+    const NAME: &'static str;
+    /// The model, if `any` is of this kind.
+    fn from_any(any: AnyModel) -> Option<Self>;
+    /// The payload without the kind's arrays.
+    fn head(&self) -> Payload;
+}
+
+impl Kind for GprModel {
+    const NAME: &'static str = "exact";
+    fn from_any(any: AnyModel) -> Option<Self> {
+        match any {
+            AnyModel::Exact(m) => Some(m),
+            AnyModel::Sparse(_) => None,
+        }
+    }
+    fn head(&self) -> Payload {
+        let p = self.parts();
+        let training_box = ActivationModel::training_box(self);
+        common(&p.kernel, &p.meta, &p.output, training_box, Self::NAME)
+    }
+}
+
+impl Kind for SparseGprModel {
+    const NAME: &'static str = "sparse";
+    fn from_any(any: AnyModel) -> Option<Self> {
+        match any {
+            AnyModel::Sparse(m) => Some(m),
+            AnyModel::Exact(_) => None,
+        }
+    }
+    fn head(&self) -> Payload {
+        let p = self.parts();
+        common(&p.kernel, &p.meta, &p.output, &p.training_box, Self::NAME)
+    }
+}
+
+/// The model read from a file, if it is of the kind the caller asked for.
+fn of_kind<M: Kind>(any: AnyModel) -> Result<M, ModelFileError> {
+    let found = any.kind();
+    M::from_any(any).ok_or(ModelFileError::WrongModelKind {
+        found,
+        expected: M::NAME,
+    })
+}
+
+/// The payload without arrays as JSON, with the kind's scalar fields added.
+fn summary<const N: usize>(head: Payload, extra: [(&str, Value); N]) -> Value {
+    let mut v = serde_json::to_value(head).unwrap_or(Value::Null);
+    if let Value::Object(map) = &mut v {
+        for (key, value) in extra {
+            map.insert(key.into(), value);
+        }
+    }
+    v
 }
 
 /// The SHA-256 (lowercase hex) of a payload's JSON text, as stored in the `checksum` field
@@ -520,20 +542,10 @@ fn common(
 
 fn exact_payload(m: &GprModel) -> Payload {
     let p = m.parts();
-    let mut payload = common(
-        &p.kernel,
-        &p.meta,
-        &p.output,
-        ActivationModel::training_box(m),
-        "exact",
-    );
+    let mut payload = m.head();
     payload.exact = Some(ExactFile {
         regularization: p.regularization,
-        x_train: p
-            .x_train
-            .chunks_exact(p.n_inputs)
-            .map(<[f64]>::to_vec)
-            .collect(),
+        x_train: rows(&p.x_train, p.n_inputs),
         y_train: p.y_train.clone(),
         alpha: p.alpha.clone(),
         cholesky_lower_packed: None,
@@ -543,22 +555,23 @@ fn exact_payload(m: &GprModel) -> Payload {
 
 fn sparse_payload(m: &SparseGprModel) -> Payload {
     let p = m.parts();
-    let mut payload = common(&p.kernel, &p.meta, &p.output, &p.training_box, "sparse");
+    let mut payload = m.head();
     payload.sparse = Some(SparseFile {
         method: "vfe".into(),
         n_train: p.n_train,
         noise_variance: p.noise_variance,
         jitter: p.jitter,
-        inducing_points: p
-            .inducing_points
-            .chunks_exact(p.n_inputs)
-            .map(<[f64]>::to_vec)
-            .collect(),
+        inducing_points: rows(&p.inducing_points, p.n_inputs),
         weights: p.weights.clone(),
         cholesky_kuu_packed: p.cholesky_kuu.clone(),
         cholesky_b_packed: p.cholesky_b.clone(),
     });
     payload
+}
+
+/// Row-major `n x d` values as `n` rows (the file's nested arrays).
+fn rows(flat: &[f64], d: usize) -> Vec<Vec<f64>> {
+    flat.chunks_exact(d).map(<[f64]>::to_vec).collect()
 }
 
 fn flatten_rows(field: &'static str, rows: Vec<Vec<f64>>, d: usize) -> Result<Vec<f64>, GprError> {

@@ -12,6 +12,7 @@
 //! (`kernel_.diag(X)`), which scikit-learn's `predict(return_std=True)` includes.
 
 use crate::error::GprError;
+use crate::linalg::check_non_negative;
 
 /// The largest number of model inputs supported (queries are scaled into a stack array).
 pub const MAX_INPUTS: usize = 8;
@@ -170,18 +171,7 @@ impl Kernel {
                 });
             }
         }
-        if !noise_level.is_finite() {
-            return Err(GprError::NonFiniteValue {
-                field: "kernel.noise_level",
-                value: noise_level,
-            });
-        }
-        if noise_level < 0.0 {
-            return Err(GprError::Negative {
-                field: "kernel.noise_level",
-                value: noise_level,
-            });
-        }
+        check_non_negative("kernel.noise_level", noise_level)?;
         Ok(Self {
             family,
             amplitude,

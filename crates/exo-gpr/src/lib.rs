@@ -7,6 +7,7 @@ pub mod file;
 pub mod kernel;
 mod linalg;
 pub mod meta;
+mod points;
 pub mod sparse;
 pub mod spectral;
 

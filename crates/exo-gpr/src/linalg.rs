@@ -1,4 +1,5 @@
-//! Small dense kernels for the hot path: dot products and packed triangular solves.
+//! Small dense kernels for the hot path: dot products and packed triangular solves; checks of
+//! the arrays they read.
 
 use crate::error::GprError;
 
@@ -54,6 +55,44 @@ pub(crate) fn check_finite(field: &'static str, v: &[f64]) -> Result<(), GprErro
         }),
         None => Ok(()),
     }
+}
+
+/// Fails unless `value` (the model part `field`) is finite and `>= 0`.
+pub(crate) fn check_non_negative(field: &'static str, value: f64) -> Result<(), GprError> {
+    if !value.is_finite() {
+        return Err(GprError::NonFiniteValue { field, value });
+    }
+    if value < 0.0 {
+        return Err(GprError::Negative { field, value });
+    }
+    Ok(())
+}
+
+/// Checks a packed lower Cholesky factor of order `n` (the model part `field`): its length,
+/// finiteness and positive diagonal.
+pub(crate) fn check_packed_factor(
+    field: &'static str,
+    l: &[f64],
+    n: usize,
+) -> Result<(), GprError> {
+    if l.len() != packed_len(n) {
+        return Err(GprError::Length {
+            field,
+            expected: packed_len(n),
+            found: l.len(),
+        });
+    }
+    check_finite(field, l)?;
+    for i in 0..n {
+        let diag = l[packed_len(i) + i];
+        if diag <= 0.0 {
+            return Err(GprError::CholeskyDiagonal {
+                index: i,
+                value: diag,
+            });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

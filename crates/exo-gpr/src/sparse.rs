@@ -29,11 +29,14 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{GprError, PredictError};
-use crate::estimate::{ActivationModel, FallbackPolicy, TrainingBox, scaled_query};
-use crate::exact::{GprModel, correlations};
-use crate::kernel::{Kernel, MAX_INPUTS};
-use crate::linalg::{check_finite, dot, forward_substitute, packed_len};
+use crate::estimate::{ActivationModel, FallbackPolicy, TrainingBox};
+use crate::exact::GprModel;
+use crate::kernel::Kernel;
+use crate::linalg::{
+    check_finite, check_non_negative, check_packed_factor, dot, forward_substitute, packed_len,
+};
 use crate::meta::{ModelMeta, OutputNormalization};
+use crate::points::{ScaledPoints, noise_floor_std};
 
 /// Diagonal jitter added to `K_uu`, relative to the kernel amplitude.
 pub const JITTER_RELATIVE: f64 = 1e-8;
@@ -75,10 +78,8 @@ pub struct SparseParts {
 #[derive(Debug, Clone)]
 pub struct SparseGprModel {
     parts: SparseParts,
-    m: usize,
-    length_scale: [f64; MAX_INPUTS],
-    /// Inducing inputs divided by the length scales, column-major.
-    z_scaled: Vec<f64>,
+    /// The inducing inputs divided by the length scales.
+    z_scaled: ScaledPoints,
     /// `c * w`, so the mean needs only the correlations.
     weights_scaled: Vec<f64>,
     policy: FallbackPolicy,
@@ -90,21 +91,9 @@ impl SparseGprModel {
     /// `cholesky_kuu` factors `k(Z, Z) + jitter I` for the stored kernel and points.
     pub fn new(parts: SparseParts) -> Result<Self, GprError> {
         let d = parts.n_inputs;
-        parts.kernel.check_inputs(d)?;
-        if parts.inducing_points.is_empty() {
-            return Err(GprError::Empty {
-                field: "inducing_points",
-            });
-        }
-        let m = parts.inducing_points.len() / d;
-        if m * d != parts.inducing_points.len() {
-            return Err(GprError::Length {
-                field: "inducing_points",
-                expected: (m + 1) * d,
-                found: parts.inducing_points.len(),
-            });
-        }
-        check_finite("inducing_points", &parts.inducing_points)?;
+        let z_scaled =
+            ScaledPoints::new(&parts.kernel, "inducing_points", &parts.inducing_points, d)?;
+        let m = z_scaled.len();
         if parts.weights.len() != m {
             return Err(GprError::Length {
                 field: "weights",
@@ -117,34 +106,13 @@ impl SparseGprModel {
             ("cholesky_kuu", &parts.cholesky_kuu),
             ("cholesky_b", &parts.cholesky_b),
         ] {
-            if l.len() != packed_len(m) {
-                return Err(GprError::Length {
-                    field,
-                    expected: packed_len(m),
-                    found: l.len(),
-                });
-            }
-            check_finite(field, l)?;
-            for i in 0..m {
-                let diag = l[packed_len(i) + i];
-                if diag <= 0.0 {
-                    return Err(GprError::CholeskyDiagonal {
-                        index: i,
-                        value: diag,
-                    });
-                }
-            }
+            check_packed_factor(field, l, m)?;
         }
         for (field, value) in [
             ("noise_variance", parts.noise_variance),
             ("jitter", parts.jitter),
         ] {
-            if !value.is_finite() {
-                return Err(GprError::NonFiniteValue { field, value });
-            }
-            if value < 0.0 {
-                return Err(GprError::Negative { field, value });
-            }
+            check_non_negative(field, value)?;
         }
         if parts.noise_variance <= 0.0 {
             return Err(GprError::NoNoise {
@@ -168,21 +136,9 @@ impl SparseGprModel {
         }
         check_kuu_factor(&parts)?;
 
-        let mut length_scale = [1.0; MAX_INPUTS];
-        for (j, l) in length_scale.iter_mut().enumerate().take(d) {
-            *l = parts.kernel.length_scale_of(j);
-        }
-        let mut z_scaled = vec![0.0; m * d];
-        for i in 0..m {
-            for j in 0..d {
-                z_scaled[j * m + i] = parts.inducing_points[i * d + j] / length_scale[j];
-            }
-        }
         let amplitude = parts.kernel.amplitude();
         let weights_scaled = parts.weights.iter().map(|w| amplitude * w).collect();
         Ok(Self {
-            m,
-            length_scale,
             z_scaled,
             weights_scaled,
             policy: FallbackPolicy::default(),
@@ -301,7 +257,7 @@ impl SparseGprModel {
 
     /// Number of inducing points.
     pub fn n_inducing(&self) -> usize {
-        self.m
+        self.z_scaled.len()
     }
 
     /// Names, units and provenance.
@@ -311,7 +267,7 @@ impl SparseGprModel {
 
     /// The smallest std the model can predict: the white noise, in output units.
     pub fn noise_floor_std(&self) -> f64 {
-        (self.parts.kernel.noise_level() * self.parts.output.y_std * self.parts.output.y_std).sqrt()
+        noise_floor_std(&self.parts.kernel, &self.parts.output)
     }
 
     /// Sets when estimates are flagged as outside the training data.
@@ -323,43 +279,22 @@ impl SparseGprModel {
 
     /// The predictive mean at `x`, in O(M), without allocating.
     pub fn predict_mean(&self, x: &[f64]) -> Result<f64, PredictError> {
-        let d = self.parts.n_inputs;
-        let q = scaled_query(x, d, &self.length_scale)?;
-        let mut buf = [0.0; MAX_INDUCING_STACK];
+        let q = self.z_scaled.query(x)?;
         let mut sum = 0.0;
-        let mut start = 0;
-        while start < self.m {
-            let len = MAX_INDUCING_STACK.min(self.m - start);
-            let k = &mut buf[..len];
-            correlations(
-                self.parts.kernel.family(),
-                &self.z_scaled,
-                self.m,
-                d,
-                &q,
-                start,
-                k,
-            );
-            sum += dot(k, &self.weights_scaled[start..start + len]);
-            start += len;
-        }
+        self.z_scaled.correlation_blocks::<MAX_INDUCING_STACK>(
+            self.parts.kernel.family(),
+            &q,
+            |start, k| sum += dot(k, &self.weights_scaled[start..start + k.len()]),
+        );
         Ok(self.parts.output.y_std * sum + self.parts.output.y_mean)
     }
 
     /// The predictive mean and std at `x`, in O(M^2), using the preallocated scratch.
     pub fn predict_mean_std(&mut self, x: &[f64]) -> Result<(f64, f64), PredictError> {
-        let d = self.parts.n_inputs;
-        let q = scaled_query(x, d, &self.length_scale)?;
+        let q = self.z_scaled.query(x)?;
         let k = &mut self.scratch;
-        correlations(
-            self.parts.kernel.family(),
-            &self.z_scaled,
-            self.m,
-            d,
-            &q,
-            0,
-            k,
-        );
+        self.z_scaled
+            .correlations(self.parts.kernel.family(), &q, 0, k);
         let mean =
             self.parts.output.y_std * dot(k, &self.weights_scaled) + self.parts.output.y_mean;
         let amplitude = self.parts.kernel.amplitude();

@@ -7,8 +7,8 @@
 
 use exo_gpr::{
     ActivationModel, AnyModel, Estimate, ExactParts, FallbackPolicy, GprModel, Kernel,
-    KernelFamily, ModelFileError as RustFileError, ModelMeta, OutputNormalization, Provenance,
-    SparseGprModel, StdMethod, pack_lower,
+    KernelFamily, ModelFileError as RustFileError, ModelMeta, OutputNormalization, PredictError,
+    Provenance, SparseGprModel, StdMethod, pack_lower,
 };
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyOSError, PyValueError};
@@ -59,6 +59,18 @@ fn family_of(family: &str, nu: Option<f64>) -> PyResult<KernelFamily> {
     }
 }
 
+/// The kernel from its Python arguments (`length_scale` a 1-D array).
+fn kernel_of(
+    family: &str,
+    nu: Option<f64>,
+    amplitude: f64,
+    length_scale: &Bound<'_, PyAny>,
+    noise_level: f64,
+) -> PyResult<Kernel> {
+    let (length_scale, _) = array(length_scale, "length_scale", 1)?;
+    Kernel::new(family_of(family, nu)?, amplitude, length_scale, noise_level).map_err(value_error)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn meta_of(
     d: usize,
@@ -93,15 +105,16 @@ fn meta_of(
     Ok(meta)
 }
 
-/// Predicts over the rows of an (n, d) array with any activation model.
+/// Evaluates `predict` on each row of an (n, d) array `X`: the means, or the tuple
+/// `(means, stds)` when `return_std` (then `predict` gives each row's std too).
 fn predict_rows<'py>(
     py: Python<'py>,
-    model: &mut dyn ActivationModel,
     x: &Bound<'py, PyAny>,
+    d: usize,
     return_std: bool,
+    mut predict: impl FnMut(&[f64]) -> Result<(f64, Option<f64>), PredictError>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let (flat, shape) = array(x, "X", 2)?;
-    let d = model.n_inputs();
     if shape[1] != d {
         return Err(PyValueError::new_err(format!(
             "X must have shape (n, {d}), got ({}, {})",
@@ -112,20 +125,29 @@ fn predict_rows<'py>(
     let mut mean = Vec::with_capacity(n);
     let mut std = Vec::with_capacity(if return_std { n } else { 0 });
     for (i, row) in flat.chunks_exact(d.max(1)).enumerate().take(n) {
-        let err = |e: exo_gpr::PredictError| PyValueError::new_err(format!("X row {i}: {e}"));
-        if return_std {
-            let (m, s) = model.predict_mean_std(row).map_err(err)?;
-            mean.push(m);
-            std.push(s);
-        } else {
-            mean.push(model.predict_mean(row).map_err(err)?);
-        }
+        let (m, s) = predict(row).map_err(|e| PyValueError::new_err(format!("X row {i}: {e}")))?;
+        mean.push(m);
+        std.extend(s);
     }
     let mean = mean.into_pyarray(py).into_any();
     if return_std {
         Ok(PyTuple::new(py, [mean, std.into_pyarray(py).into_any()])?.into_any())
     } else {
         Ok(mean)
+    }
+}
+
+/// The mean, and the std when `with_std`, of `model` at `x`.
+fn predict_one(
+    model: &mut dyn ActivationModel,
+    x: &[f64],
+    with_std: bool,
+) -> Result<(f64, Option<f64>), PredictError> {
+    if with_std {
+        let (mean, std) = model.predict_mean_std(x)?;
+        Ok((mean, Some(std)))
+    } else {
+        Ok((model.predict_mean(x)?, None))
     }
 }
 
@@ -210,14 +232,95 @@ fn estimate_with(
     Ok(e.map_err(value_error)?.into())
 }
 
+/// The `#[pymethods]` of a model class: the methods both classes share (those of
+/// `exo.gpr._ModelBase`, plus `load` and `from_json`), then the class's own. One macro rather
+/// than a base class because pyo3 takes a single `#[pymethods]` block per class and the
+/// shared methods construct and borrow the concrete Rust model (`$model`, held in `inner`).
+macro_rules! model_pymethods {
+    ($class:ident, $model:ty, $a_kind:literal, { $($own:tt)* }) => {
+        #[pymethods]
+        impl $class {
+            #[doc = concat!("Reads ", $a_kind, " model file.")]
+            #[staticmethod]
+            fn load(path: std::path::PathBuf) -> PyResult<Self> {
+                Ok(Self {
+                    inner: <$model>::load(path).map_err(file_error)?,
+                })
+            }
+
+            /// Parses model-file contents.
+            #[staticmethod]
+            fn from_json(text: &str) -> PyResult<Self> {
+                Ok(Self {
+                    inner: <$model>::from_json_bytes(text.as_bytes()).map_err(file_error)?,
+                })
+            }
+
+            /// Writes the model file.
+            fn save(&self, path: std::path::PathBuf) -> PyResult<()> {
+                self.inner.save(path).map_err(file_error)
+            }
+
+            /// The model-file contents.
+            fn to_json(&self) -> String {
+                self.inner.to_json_string()
+            }
+
+            /// Mean (and std) over the rows of an (n, d) array.
+            #[pyo3(signature = (x, return_std=false))]
+            fn predict<'py>(
+                &mut self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                return_std: bool,
+            ) -> PyResult<Bound<'py, PyAny>> {
+                let model = &mut self.inner;
+                predict_rows(py, x, model.n_inputs(), return_std, |row| {
+                    predict_one(model, row, return_std)
+                })
+            }
+
+            /// The clamped estimate with its fallback flags for one query.
+            #[pyo3(signature = (x, *, with_std=true))]
+            fn estimate(&mut self, x: &Bound<'_, PyAny>, with_std: bool) -> PyResult<PyEstimate> {
+                estimate_with(&mut self.inner, x, with_std)
+            }
+
+            /// Sets the fallback policy.
+            #[pyo3(signature = (*, box_margin=0.0, max_std=None))]
+            fn set_fallback_policy(
+                &mut self,
+                box_margin: f64,
+                max_std: Option<f64>,
+            ) -> PyResult<()> {
+                self.inner
+                    .set_fallback_policy(policy_of(box_margin, max_std))
+                    .map_err(value_error)
+            }
+
+            /// Kernel, inputs, output, training box and provenance as a dict.
+            fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+                json_to_py(py, self.inner.summary().to_string())
+            }
+
+            /// Number of inputs.
+            #[getter]
+            fn n_inputs(&self) -> usize {
+                self.inner.parts().n_inputs
+            }
+
+            $($own)*
+        }
+    };
+}
+
 /// An exact GP regressor (native part of `exo.gpr.GprModel`).
 #[pyclass(name = "GprModel", module = "exo._exo._gpr")]
 pub struct PyGprModel {
     inner: GprModel,
 }
 
-#[pymethods]
-impl PyGprModel {
+model_pymethods!(PyGprModel, GprModel, "an exact", {
     /// Builds a model from exported scikit-learn arrays; validates everything. The Cholesky
     /// factor is recomputed; `cholesky_lower` (scikit-learn's `L_`), if given, is checked to
     /// factor the recomputed kernel matrix, which proves the kernel was read as scikit-learn
@@ -251,9 +354,7 @@ impl PyGprModel {
         output_name: Option<String>,
         training_json: Option<String>,
     ) -> PyResult<Self> {
-        let (length_scale, _) = array(length_scale, "length_scale", 1)?;
-        let kernel = Kernel::new(family_of(family, nu)?, amplitude, length_scale, noise_level)
-            .map_err(value_error)?;
+        let kernel = kernel_of(family, nu, amplitude, length_scale, noise_level)?;
         let (x, xs) = array(x_train, "x_train", 2)?;
         let (y, _) = array(y_train, "y_train", 1)?;
         let (a, _) = array(alpha, "alpha", 1)?;
@@ -318,66 +419,13 @@ impl PyGprModel {
         regularization: f64,
         created_by: String,
     ) -> PyResult<Self> {
-        let (length_scale, _) = array(length_scale, "length_scale", 1)?;
-        let kernel = Kernel::new(family_of(family, nu)?, amplitude, length_scale, noise_level)
-            .map_err(value_error)?;
+        let kernel = kernel_of(family, nu, amplitude, length_scale, noise_level)?;
         let (xv, xs) = array(x, "x", 2)?;
         let (yv, _) = array(y, "y", 1)?;
         let meta = ModelMeta::default_for(xs[1], Provenance::now(created_by));
         let inner = GprModel::fit(kernel, xs[1], xv, &yv, normalize_y, regularization, meta)
             .map_err(value_error)?;
         Ok(Self { inner })
-    }
-
-    /// Reads an exact model file.
-    #[staticmethod]
-    fn load(path: std::path::PathBuf) -> PyResult<Self> {
-        Ok(Self {
-            inner: GprModel::load(path).map_err(file_error)?,
-        })
-    }
-
-    /// Parses model-file contents.
-    #[staticmethod]
-    fn from_json(text: &str) -> PyResult<Self> {
-        Ok(Self {
-            inner: GprModel::from_json_bytes(text.as_bytes()).map_err(file_error)?,
-        })
-    }
-
-    /// Writes the model file.
-    fn save(&self, path: std::path::PathBuf) -> PyResult<()> {
-        self.inner.save(path).map_err(file_error)
-    }
-
-    /// The model-file contents.
-    fn to_json(&self) -> String {
-        self.inner.to_json_string()
-    }
-
-    /// Mean (and std) over the rows of an (n, d) array.
-    #[pyo3(signature = (x, return_std=false))]
-    fn predict<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        return_std: bool,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        predict_rows(py, &mut self.inner, x, return_std)
-    }
-
-    /// The clamped estimate with its fallback flags for one query.
-    #[pyo3(signature = (x, *, with_std=true))]
-    fn estimate(&mut self, x: &Bound<'_, PyAny>, with_std: bool) -> PyResult<PyEstimate> {
-        estimate_with(&mut self.inner, x, with_std)
-    }
-
-    /// Sets the fallback policy.
-    #[pyo3(signature = (*, box_margin=0.0, max_std=None))]
-    fn set_fallback_policy(&mut self, box_margin: f64, max_std: Option<f64>) -> PyResult<()> {
-        self.inner
-            .set_fallback_policy(policy_of(box_margin, max_std))
-            .map_err(value_error)
     }
 
     /// The VFE sparse approximation with `m` inducing points.
@@ -388,21 +436,10 @@ impl PyGprModel {
         })
     }
 
-    /// Kernel, inputs, output, training box and provenance as a dict.
-    fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        json_to_py(py, self.inner.summary().to_string())
-    }
-
     /// Number of training points.
     #[getter]
     fn n_train(&self) -> usize {
         self.inner.n_train()
-    }
-
-    /// Number of inputs.
-    #[getter]
-    fn n_inputs(&self) -> usize {
-        self.inner.parts().n_inputs
     }
 
     /// The smallest std the model can predict (white noise, output units).
@@ -434,34 +471,13 @@ impl PyGprModel {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let (flat, shape) = array(x, "X", 2)?;
-        let d = self.inner.parts().n_inputs;
-        if shape[1] != d {
-            return Err(PyValueError::new_err(format!(
-                "X must have shape (n, {d}), got ({}, {})",
-                shape[0], shape[1]
-            )));
-        }
-        let mut mean = Vec::with_capacity(shape[0]);
-        let mut std = Vec::with_capacity(shape[0]);
-        for (i, row) in flat.chunks_exact(d.max(1)).enumerate() {
-            let (m, s) = self
-                .inner
-                .predict_mean_std_exact(row)
-                .map_err(|e| PyValueError::new_err(format!("X row {i}: {e}")))?;
-            mean.push(m);
-            std.push(s);
-        }
-        Ok(PyTuple::new(
-            py,
-            [
-                mean.into_pyarray(py).into_any(),
-                std.into_pyarray(py).into_any(),
-            ],
-        )?
-        .into_any())
+        let model = &mut self.inner;
+        predict_rows(py, x, model.parts().n_inputs, true, |row| {
+            let (mean, std) = model.predict_mean_std_exact(row)?;
+            Ok((mean, Some(std)))
+        })
     }
-}
+});
 
 /// A VFE sparse GP regressor (native part of `exo.gpr.SparseGprModel`).
 #[pyclass(name = "SparseGprModel", module = "exo._exo._gpr")]
@@ -469,64 +485,7 @@ pub struct PySparseGprModel {
     inner: SparseGprModel,
 }
 
-#[pymethods]
-impl PySparseGprModel {
-    /// Reads a sparse model file.
-    #[staticmethod]
-    fn load(path: std::path::PathBuf) -> PyResult<Self> {
-        Ok(Self {
-            inner: SparseGprModel::load(path).map_err(file_error)?,
-        })
-    }
-
-    /// Parses model-file contents.
-    #[staticmethod]
-    fn from_json(text: &str) -> PyResult<Self> {
-        Ok(Self {
-            inner: SparseGprModel::from_json_bytes(text.as_bytes()).map_err(file_error)?,
-        })
-    }
-
-    /// Writes the model file.
-    fn save(&self, path: std::path::PathBuf) -> PyResult<()> {
-        self.inner.save(path).map_err(file_error)
-    }
-
-    /// The model-file contents.
-    fn to_json(&self) -> String {
-        self.inner.to_json_string()
-    }
-
-    /// Mean (and std) over the rows of an (n, d) array.
-    #[pyo3(signature = (x, return_std=false))]
-    fn predict<'py>(
-        &mut self,
-        py: Python<'py>,
-        x: &Bound<'py, PyAny>,
-        return_std: bool,
-    ) -> PyResult<Bound<'py, PyAny>> {
-        predict_rows(py, &mut self.inner, x, return_std)
-    }
-
-    /// The clamped estimate with its fallback flags for one query.
-    #[pyo3(signature = (x, *, with_std=true))]
-    fn estimate(&mut self, x: &Bound<'_, PyAny>, with_std: bool) -> PyResult<PyEstimate> {
-        estimate_with(&mut self.inner, x, with_std)
-    }
-
-    /// Sets the fallback policy.
-    #[pyo3(signature = (*, box_margin=0.0, max_std=None))]
-    fn set_fallback_policy(&mut self, box_margin: f64, max_std: Option<f64>) -> PyResult<()> {
-        self.inner
-            .set_fallback_policy(policy_of(box_margin, max_std))
-            .map_err(value_error)
-    }
-
-    /// Kernel, inputs, output, training box and provenance as a dict.
-    fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        json_to_py(py, self.inner.summary().to_string())
-    }
-
+model_pymethods!(PySparseGprModel, SparseGprModel, "a sparse", {
     /// Number of inducing points.
     #[getter]
     fn n_inducing(&self) -> usize {
@@ -537,12 +496,6 @@ impl PySparseGprModel {
     #[getter]
     fn n_train(&self) -> usize {
         self.inner.parts().n_train
-    }
-
-    /// Number of inputs.
-    #[getter]
-    fn n_inputs(&self) -> usize {
-        self.inner.parts().n_inputs
     }
 
     /// The inducing inputs, (M, d).
@@ -558,7 +511,7 @@ impl PySparseGprModel {
             .map_err(value_error)?
             .into_any())
     }
-}
+});
 
 /// Reads a model file of either kind.
 #[pyfunction]

@@ -6,7 +6,7 @@ use exo_mfac::{
     MfacSettings, NoAssistance, TaylorOrder,
 };
 use exo_core::knee::MomentArm;
-use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArrayLike1};
+use numpy::{AllowTypeChange, PyArray1, PyArrayLike1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -156,10 +156,10 @@ impl PyMfac {
             path: out.path.as_str(),
             active_set_iterations: out.active_set_iterations,
             cost: out.cost,
-            force: self.inner.forces().to_vec(),
-            p: self.inner.p().to_vec(),
-            v_pred: self.inner.v_pred().to_vec(),
-            tau_pred: self.inner.torque_pred().to_vec(),
+            force: Horizon(self.inner.forces().to_vec()),
+            p: Horizon(self.inner.p().to_vec()),
+            v_pred: Horizon(self.inner.v_pred().to_vec()),
+            tau_pred: Horizon(self.inner.torque_pred().to_vec()),
             mode: self.inner.mode().map(|m| m.as_str()),
             f_prev_used: self.inner.f_prev_used(),
         }
@@ -174,6 +174,20 @@ impl PyMfac {
     #[getter]
     fn horizon(&self) -> usize {
         self.inner.settings().horizon()
+    }
+}
+
+/// Values over the horizon, given to Python as a new float64 array on each access (so a
+/// caller's changes to one never reach the result or another caller).
+struct Horizon(Vec<f64>);
+
+impl<'py> IntoPyObject<'py> for &Horizon {
+    type Target = PyArray1<f64>;
+    type Output = Bound<'py, PyArray1<f64>>;
+    type Error = std::convert::Infallible;
+
+    fn into_pyobject(self, py: Python<'py>) -> Result<Self::Output, Self::Error> {
+        Ok(PyArray1::from_slice(py, &self.0))
     }
 }
 
@@ -195,10 +209,18 @@ struct MfacResult {
     active_set_iterations: u32,
     #[pyo3(get)]
     cost: Option<f64>,
-    force: Vec<f64>,
-    p: Vec<f64>,
-    v_pred: Vec<f64>,
-    tau_pred: Vec<f64>,
+    /// Forces over the horizon, N.
+    #[pyo3(get)]
+    force: Horizon,
+    /// Assistance levels over the horizon.
+    #[pyo3(get)]
+    p: Horizon,
+    /// Predicted fatigue index over the horizon.
+    #[pyo3(get)]
+    v_pred: Horizon,
+    /// Predicted knee torque over the horizon (eq 21), N*m.
+    #[pyo3(get)]
+    tau_pred: Horizon,
     #[pyo3(get)]
     mode: Option<&'static str>,
     #[pyo3(get)]
@@ -217,27 +239,6 @@ impl MfacResult {
     fn status_detail(&self) -> String {
         self.status_value.to_string()
     }
-    /// Forces over the horizon, N.
-    #[getter]
-    fn force<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.force.clone().into_pyarray(py)
-    }
-    /// Assistance levels over the horizon.
-    #[getter]
-    fn p<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.p.clone().into_pyarray(py)
-    }
-    /// Predicted fatigue index over the horizon.
-    #[getter]
-    fn v_pred<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.v_pred.clone().into_pyarray(py)
-    }
-    /// Predicted knee torque over the horizon (eq 21), N*m.
-    #[getter]
-    fn tau_pred<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.tau_pred.clone().into_pyarray(py)
-    }
-
     fn __repr__(&self) -> String {
         format!(
             "MfacResult(f_ref={}, status={:?}, iterations={}, cost={:?})",
