@@ -751,8 +751,8 @@ fn render_state(service: &str, sample: &exo_runtime::ipc::StateSample, rate: Opt
          knee        flexion {:.1} deg  tau_kf {:.2} N m  tau_hat {:.2} N m  tau_d {:.2} N m\n\
          fatigue     E {:.3} +- {:.3}  V {:.3}  mode {mode}\n\
          force       F_ref {:.1} N  measured {:.1} N  power {:.1} W  motor {:.2} A\n\
-         solver      status {}  iterations {}  time {:.1} us  horizon {}\n\
-         loop        wake {:.1} us  compute {:.1} us  overruns {}  dropped-records {}\n",
+         solver      status {}  path {}  iterations {}  time {:.1} us  horizon {}\n\
+         loop        wake {:.1} us  compute {:.1} us  overruns {}  force-overruns {}  dropped-records {}\n",
         r.tick,
         r.time_ns as f64 * 1e-9,
         r.actuator_faults,
@@ -771,12 +771,14 @@ fn render_state(service: &str, sample: &exo_runtime::ipc::StateSample, rate: Opt
         r.power,
         r.motor_current,
         r.solver_status,
+        exo_runtime::log::channels::solver_path_name(r.solver_path),
         r.solver_iterations,
         r.solver_time * 1e6,
         r.horizon,
         r.wake_latency * 1e6,
         r.compute_time * 1e6,
         r.overruns,
+        r.force_overruns,
         r.dropped_records,
     )
 }

@@ -5,7 +5,9 @@ thread). Checked: the expected channels with their schema names and encodings; e
 valid JSON Schema (draft 2020-12, `jsonschema` package) and every message valid against it;
 counts, times and values consistent; `exo log check` / `info` on good and cut-off files; a
 writer killed with SIGKILL recovered by `exo log recover` with at most about a second lost;
-`exo log export-csv` equal to the messages.
+`exo log export-csv` equal to the messages; a controller log with NaN sensor faults (from
+`exo-controller`) carrying the raw readings on `/exo/sensors`, `null` where a reading was NaN
+and its exact bits in `non_finite`.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ import csv
 import json
 import os
 import shutil
+import math
 import signal
+import struct
 import subprocess
 from pathlib import Path
 
@@ -34,25 +38,38 @@ TICK_CHANNELS = {
     "/exo/actuator": "exo.Actuator",
     "/exo/supervisor": "exo.Supervisor",
     "/exo/timing": "exo.Timing",
+    "/exo/sensors": "exo.Sensors",
 }
+IMUS = ["thigh", "calf", "rear_shoe", "front_shoe"]
 CHANNELS = {**TICK_CHANNELS, "/exo/events": "exo.Event", "/exo/log": "exo.LogStats", "/exo/config": "exo.Config"}
 JOINTS = ["knee_sagittal", "knee_coronal", "ankle_flexion", "ankle_inversion", "mtp"]
 TICK_NS = 10_000_000
 DEMO_SECONDS = 3
 
 
+def cargo_bin(name: str, env_var: str) -> Path:
+    """Binary `name`: ${env_var}, else built with cargo (a no-op when up to date)."""
+    if os.environ.get(env_var):
+        return Path(os.environ[env_var])
+    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+    exe = target / "debug" / name
+    if shutil.which("cargo"):
+        subprocess.run(["cargo", "build", "--quiet", "--bin", name], cwd=ROOT, check=True)
+    if not exe.exists():
+        pytest.fail(f"no {name} binary at {exe}: build it with `cargo build --bin {name}` or set {env_var}")
+    return exe
+
+
 @pytest.fixture(scope="session")
 def exo_bin() -> Path:
-    """The `exo` binary: $EXO_BIN, else built with cargo (a no-op when up to date)."""
-    if os.environ.get("EXO_BIN"):
-        return Path(os.environ["EXO_BIN"])
-    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    exe = target / "debug" / "exo"
-    if shutil.which("cargo"):
-        subprocess.run(["cargo", "build", "--quiet", "--bin", "exo"], cwd=ROOT, check=True)
-    if not exe.exists():
-        pytest.fail(f"no exo binary at {exe}: build it with `cargo build --bin exo` or set EXO_BIN")
-    return exe
+    """The `exo` binary: $EXO_BIN, else built with cargo."""
+    return cargo_bin("exo", "EXO_BIN")
+
+
+@pytest.fixture(scope="session")
+def exo_controller_bin() -> Path:
+    """The `exo-controller` binary: $EXO_CONTROLLER_BIN, else built with cargo."""
+    return cargo_bin("exo-controller", "EXO_CONTROLLER_BIN")
 
 
 def exo(exo_bin: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -91,6 +108,17 @@ def validators(summary) -> dict[int, jsonschema.Draft202012Validator]:
         assert doc["title"] == schema.name
         out[schema_id] = jsonschema.Draft202012Validator(doc)
     return out
+
+
+def null_is_number(checker, instance) -> bool:
+    # The log writes a non-finite number as null (JSON has none), in fields typed "number".
+    return instance is None or jsonschema.Draft202012Validator.TYPE_CHECKER.is_type(instance, "number")
+
+
+NullAsNumberValidator = jsonschema.validators.extend(
+    jsonschema.Draft202012Validator,
+    type_checker=jsonschema.Draft202012Validator.TYPE_CHECKER.redefine("number", null_is_number),
+)
 
 
 def test_channels_schema_names_and_encodings(demo_log: Path):
@@ -143,6 +171,17 @@ def test_times_ticks_and_values_are_consistent(demo_log: Path):
         assert list(joints["q"]) == JOINTS and joints["n_joints"] == len(JOINTS)
     for *_, mfac in by_topic["/exo/mfac"]:
         assert len(mfac["plan_p"]) == len(mfac["plan_force"]) == len(mfac["plan_fatigue"]) == mfac["horizon"]
+        assert mfac["path"] in ("warm", "active_set", "clarabel") and mfac["path_code"] in (2, 3, 4)
+    for *_, sensors in by_topic["/exo/sensors"]:
+        # The synthetic session's IMU readings are 1 ms + 0.25 ms per IMU old.
+        assert list(sensors["imu"]) == IMUS
+        for k, name in enumerate(IMUS):
+            imu = sensors["imu"][name]
+            assert imu["time_ns"] == max(0, sensors["tick"] * TICK_NS - 1_000_000 - 250_000 * k)
+            assert imu["status"] == 0 and all(isinstance(imu[a], float) for a in ("yaw", "pitch", "roll"))
+        assert sensors["load_cell"]["time_ns"] <= sensors["tick"] * TICK_NS
+        assert sensors["request"] == "none" and sensors["request_code"] == 0
+        assert sensors["non_finite"] == []
     events = [d for *_, d in by_topic["/exo/events"]]
     assert [(e["from_state"], e["to_state"]) for e in events[:2]] == [("startup", "calibrating"), ("calibrating", "assisting")]
     assert by_topic["/exo/log"][-1][3]["records_written"] == DEMO_SECONDS * 100 + len(events)
@@ -229,3 +268,47 @@ def test_export_csv_equals_the_messages(exo_bin: Path, demo_log: Path, tmp_path:
     with open(out_dir / "exo_knee.csv", newline="") as f:
         header = next(csv.reader(f))
     assert header == ["log_time_ns", "time_s", "tick", "flexion", "tau_kf", "tau_d", "tau_hat"]
+
+
+def test_a_controller_log_with_nan_readings_keeps_them_exactly(exo_controller_bin: Path, tmp_path: Path):
+    model = ROOT / "models" / "s1-default.gpr.json"
+    text = (ROOT / "config" / "default.toml").read_text()
+    text = text.replace('gpr_model = "../models/s1-default.gpr.json"', f"gpr_model = {json.dumps(str(model))}", 1)
+    text += '\n[[sim.faults]]\ntarget = "imu.calf"\nkind = "nan"\nstart_s = 2.0\nduration_s = 0.05\n'
+    config = tmp_path / "device.toml"
+    config.write_text(text)
+    log = tmp_path / "nan.mcap"
+    run = subprocess.run(
+        [str(exo_controller_bin), "--config", str(config), "--duration", "3", "--log", str(log)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+
+    _, summary, _, by_topic = read_log(log)
+    assert set(TICK_CHANNELS) <= set(by_topic)
+    schemas = {s.name: json.loads(s.data) for s in summary.schemas.values()}
+    sensors_schema = schemas["exo.Sensors"]
+    NullAsNumberValidator.check_schema(sensors_schema)
+    check = {name: NullAsNumberValidator(doc) for name, doc in schemas.items()}
+    for topic in TICK_CHANNELS:
+        for schema, _, _, decoded in by_topic[topic]:
+            check[schema.name].validate(decoded)
+    sensors = [d for *_, d in by_topic["/exo/sensors"]]
+    assert [d["tick"] for d in sensors] == [d["tick"] for *_, d in by_topic["/exo/knee"]]
+
+    faulted = [d for d in sensors if d["imu"]["calf"]["pitch"] is None]
+    assert faulted, "the NaN calf readings are in the log"
+    for d in faulted:
+        calf = d["imu"]["calf"]
+        assert calf["yaw"] is None and calf["roll"] is None
+        entries = {(e["field"], e["index"]): e for e in d["non_finite"]}
+        for index in (3, 4, 5):  # calf yaw, pitch, roll in TickRecord.imu_euler_deg
+            entry = entries[("imu_euler_deg", index)]
+            assert entry["value"] == "NaN"
+            assert math.isnan(struct.unpack("<d", struct.pack("<Q", entry["bits"]))[0])
+    clean = [d for d in sensors if d["imu"]["calf"]["pitch"] is not None]
+    assert all(isinstance(d["imu"]["calf"]["pitch"], float) for d in clean)
+    assert not any(e["field"] == "imu_euler_deg" for d in clean for e in d["non_finite"])
+    assert any(d["fault_names"] for *_, d in by_topic["/exo/supervisor"]), "the NaN raised a fault"

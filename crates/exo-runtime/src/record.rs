@@ -56,6 +56,34 @@ pub enum LawCode {
     Mfac = 2,
 }
 
+/// Which path of the MFAC solver answered the tick ([`exo_mfac::SolvePath`]).
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SolverPathCode {
+    /// No solver ran (another law, or the tick did not reach the law).
+    #[default]
+    None = 0,
+    /// A degenerate tick got its fallback force, no optimisation.
+    Fallback = 1,
+    /// The previous tick's active set was certified: no QP.
+    Warm = 2,
+    /// The active-set method solved the QPs and its active set was certified.
+    ActiveSet = 3,
+    /// Clarabel solved the QPs.
+    Clarabel = 4,
+}
+
+impl From<exo_mfac::SolvePath> for SolverPathCode {
+    fn from(path: exo_mfac::SolvePath) -> Self {
+        match path {
+            exo_mfac::SolvePath::Fallback => Self::Fallback,
+            exo_mfac::SolvePath::Warm => Self::Warm,
+            exo_mfac::SolvePath::ActiveSet => Self::ActiveSet,
+            exo_mfac::SolvePath::Clarabel => Self::Clarabel,
+        }
+    }
+}
+
 /// Every signal of one 100 Hz tick. Units SI; angles rad unless the name says otherwise.
 ///
 /// `ZeroCopySend` (checked field by field by the derive) makes it the iceoryx2 payload of
@@ -63,7 +91,7 @@ pub enum LawCode {
 /// any change of layout.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("exo::TickRecord/v2")]
+#[type_name("exo::TickRecord/v3")]
 pub struct TickRecord {
     /// Tick counter since start-up.
     pub tick: u64,
@@ -115,7 +143,7 @@ pub struct TickRecord {
     pub plan_fatigue: [f64; MAX_HORIZON],
     /// Valid entries of the plans.
     pub horizon: u32,
-    /// Solver iterations (sequential QPs) of this tick.
+    /// Solver work of this tick: Clarabel QP solves plus active-set iterations.
     pub solver_iterations: u32,
     /// Solver wall time, s.
     pub solver_time: f64,
@@ -147,6 +175,8 @@ pub struct TickRecord {
     pub overruns: u64,
     /// Records the log queue had to drop since start-up.
     pub dropped_records: u64,
+    /// Force-loop overruns since start-up (a 1 kHz step that ended after the next deadline).
+    pub force_overruns: u64,
 
     /// Raw IMU readings of this tick, yaw, pitch, roll in degrees per IMU in layout order
     /// (thigh, calf, rear shoe, front shoe): the input of eq 1, kept so a log can be replayed.
@@ -159,8 +189,10 @@ pub struct TickRecord {
     pub sensor_status: [u8; 8],
     /// The outside request applied this tick (0 none, 1 emergency stop, 2 stop, 3 reset).
     pub request: u8,
+    /// Which MFAC path answered ([`SolverPathCode`] as `u8`; 0 when no solver ran).
+    pub solver_path: u8,
     /// Reserved, zero (keeps the layout free of implicit padding).
-    pub reserved: [u8; 3],
+    pub reserved: [u8; 2],
     /// Fault bits the 1 kHz force loop reported to this tick ([`fault`] constants).
     pub force_loop_faults: u32,
 }
@@ -238,15 +270,94 @@ impl Default for TickRecord {
             compute_time: 0.0,
             overruns: 0,
             dropped_records: 0,
+            force_overruns: 0,
             imu_euler_deg: [0.0; 12],
             sensor_time_ns: [0; 7],
             sensor_status: [0; 8],
             request: 0,
-            reserved: [0; 3],
+            solver_path: SolverPathCode::None as u8,
+            reserved: [0; 2],
             force_loop_faults: 0,
         }
     }
 }
+
+/// A field that holds `f64`s: a scalar or an array.
+trait AsFloats {
+    fn as_floats(&self) -> &[f64];
+    fn as_floats_mut(&mut self) -> &mut [f64];
+}
+
+impl AsFloats for f64 {
+    fn as_floats(&self) -> &[f64] {
+        core::slice::from_ref(self)
+    }
+    fn as_floats_mut(&mut self) -> &mut [f64] {
+        core::slice::from_mut(self)
+    }
+}
+
+impl<const N: usize> AsFloats for [f64; N] {
+    fn as_floats(&self) -> &[f64] {
+        self
+    }
+    fn as_floats_mut(&mut self) -> &mut [f64] {
+        self
+    }
+}
+
+/// Number of `f64` fields of [`TickRecord`] (an array counts once).
+pub(crate) const FLOAT_FIELD_COUNT: usize = 26;
+
+/// Lists the `f64` fields once, so names and accessors cannot disagree.
+macro_rules! float_fields {
+    ($($field:ident),* $(,)?) => {
+        /// Names of the `f64` fields of [`TickRecord`], in declaration order. The log uses them
+        /// to carry non-finite values exactly (JSON has no NaN or infinity).
+        pub(crate) const FLOAT_FIELDS: [&str; FLOAT_FIELD_COUNT] = [$(stringify!($field)),*];
+
+        impl TickRecord {
+            /// Every `f64` field, indexed like [`FLOAT_FIELDS`] (a scalar is a one-element slice).
+            pub(crate) fn floats(&self) -> [&[f64]; FLOAT_FIELD_COUNT] {
+                [$(AsFloats::as_floats(&self.$field)),*]
+            }
+
+            /// Like [`Self::floats`], mutable.
+            pub(crate) fn floats_mut(&mut self) -> [&mut [f64]; FLOAT_FIELD_COUNT] {
+                [$(AsFloats::as_floats_mut(&mut self.$field)),*]
+            }
+        }
+    };
+}
+
+float_fields!(
+    q,
+    gravity_base,
+    wrench_front,
+    wrench_rear,
+    knee_flexion,
+    tau_kf,
+    tau_d,
+    tau_hat,
+    activation,
+    activation_mean,
+    activation_std,
+    fatigue,
+    plan_p,
+    plan_force,
+    plan_fatigue,
+    solver_time,
+    solver_cost,
+    force_ref,
+    force_measured,
+    motor_position,
+    motor_velocity,
+    motor_current,
+    power,
+    wake_latency,
+    compute_time,
+    imu_euler_deg,
+);
 
 /// Supervisor fault bits of [`TickRecord::faults`].
 pub mod fault {
@@ -275,9 +386,31 @@ mod tests {
     #[test]
     fn record_is_plain_data_of_a_stable_size() {
         // A change of layout is a change of the IPC payload and log schema: make it deliberate.
-        assert_eq!(core::mem::size_of::<TickRecord>(), 2088);
+        assert_eq!(core::mem::size_of::<TickRecord>(), 2096);
         assert_eq!(core::mem::align_of::<TickRecord>(), 8);
         let r = TickRecord::default();
         assert_eq!(r.supervisor, SupervisorCode::Startup as u8);
+    }
+
+    #[test]
+    fn the_float_table_covers_every_f64_exactly_once() {
+        let mut r = TickRecord::default();
+        let mut n = 0usize;
+        for field in r.floats_mut() {
+            for x in field {
+                n += 1;
+                *x = n as f64;
+            }
+        }
+        // 245 f64 = 1960 of the 2096 bytes; the rest are the 12 u64, 6 u32 and 16 u8 fields.
+        assert_eq!(n, 245);
+        assert_eq!(n * 8 + 12 * 8 + 6 * 4 + 16, core::mem::size_of::<TickRecord>());
+        // Distinct values everywhere: no field listed twice, none left at 0.
+        let mut all: Vec<f64> = r.floats().iter().flat_map(|f| f.iter().copied()).collect();
+        all.sort_by(f64::total_cmp);
+        all.dedup();
+        assert_eq!(all.len(), 245);
+        assert_eq!((r.q[0], r.imu_euler_deg[11], r.compute_time), (1.0, 245.0, 233.0));
+        assert_eq!(FLOAT_FIELDS[FLOAT_FIELD_COUNT - 1], "imu_euler_deg");
     }
 }

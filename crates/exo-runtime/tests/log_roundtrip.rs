@@ -60,7 +60,7 @@ fn nums(v: &Value) -> Vec<f64> {
     v.as_array().unwrap().iter().map(num).collect()
 }
 
-/// Compares every field of `r` with its nine messages, decoded by hand from the JSON.
+/// Compares every field of `r` with its ten messages, decoded by hand from the JSON.
 fn assert_tick_matches(r: &TickRecord, m: &BTreeMap<&str, &Value>) {
     for v in m.values() {
         assert_eq!(int(&v["tick"]), r.tick);
@@ -121,6 +121,15 @@ fn assert_tick_matches(r: &TickRecord, m: &BTreeMap<&str, &Value>) {
     let t = m["/exo/timing"];
     assert_eq!((num(&t["wake_latency"]), num(&t["compute_time"])), (r.wake_latency, r.compute_time));
     assert_eq!((int(&t["overruns"]), int(&t["dropped_records"])), (r.overruns, r.dropped_records));
+    assert_eq!(int(&p["path_code"]), u64::from(r.solver_path));
+    let sn = m["/exo/sensors"];
+    for (k, name) in channels::IMU_NAMES.iter().enumerate() {
+        let imu = &sn["imu"][name];
+        assert_eq!([num(&imu["yaw"]), num(&imu["pitch"]), num(&imu["roll"])], r.imu_euler_deg[3 * k..3 * k + 3], "{name}");
+        assert_eq!((int(&imu["time_ns"]), int(&imu["status"])), (r.sensor_time_ns[k], u64::from(r.sensor_status[k])));
+    }
+    assert_eq!(int(&sn["load_cell"]["status"]), u64::from(r.sensor_status[6]));
+    assert_eq!((int(&sn["request_code"]), int(&sn["force_loop_faults"])), (u64::from(r.request), u64::from(r.force_loop_faults)));
 }
 
 #[test]
@@ -207,7 +216,7 @@ fn session_metadata_and_channel_metadata_carry_the_start_time() {
 }
 
 #[test]
-fn non_finite_values_are_null_in_json_and_nan_when_read_back() {
+fn non_finite_values_are_null_in_json_and_exact_when_read_back() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nan.mcap");
     let (logger, writer) = LogWriter::create(&path, &options(16)).unwrap();
@@ -220,8 +229,12 @@ fn non_finite_values_are_null_in_json_and_nan_when_read_back() {
     let all = read_all(&path);
     assert_eq!(all["/exo/knee"][0].1["tau_kf"], Value::Null);
     assert_eq!(all["/exo/mfac"][0].1["plan_force"][2], Value::Null);
+    // /exo/sensors.non_finite keeps their bits, so they read back exactly.
+    let nf = &all["/exo/sensors"][0].1["non_finite"];
+    assert_eq!(nf.as_array().unwrap().len(), 3, "{nf}");
     let back = TickReader::open(&path).unwrap().next().unwrap().unwrap();
-    assert!(back.tau_kf.is_nan() && back.plan_force[2].is_nan() && back.q[1].is_nan());
+    assert_eq!(back.tau_kf.to_bits(), f64::NAN.to_bits());
+    assert_eq!((back.plan_force[2], back.q[1]), (f64::INFINITY, f64::NEG_INFINITY));
     assert_eq!(back.tau_d, r.tau_d);
     log::check(&path).unwrap();
 }

@@ -234,10 +234,10 @@ fn relay(shared: &Shared, publisher: &StatePublisher, server: &CommandServer) {
             }
         }
         while let Some((slot, reply)) = shared.replies.pop() {
-            if let Some(request) = in_flight.get_mut(slot).and_then(Option::take) {
-                if request.send_copy(reply).is_err() {
-                    shared.replies_lost.fetch_add(1, Ordering::Relaxed);
-                }
+            if let Some(request) = in_flight.get_mut(slot).and_then(Option::take)
+                && request.send_copy(reply).is_err()
+            {
+                shared.replies_lost.fetch_add(1, Ordering::Relaxed);
             }
         }
         std::thread::sleep(RELAY_PERIOD);

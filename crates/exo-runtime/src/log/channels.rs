@@ -4,17 +4,23 @@
 //! as `/exo/knee.tau_hat` or `/exo/joints.q.knee_sagittal` directly. Schemas use the
 //! `jsonschema` encoding (JSON Schema draft 2020-12) and messages the `json` encoding. Units
 //! are SI and named in each field's description. JSON has no NaN or infinity: a non-finite
-//! number is written as `null` (Foxglove leaves a gap) and read back as NaN.
+//! number is written as `null` (Foxglove leaves a gap, a strict JSON Schema validator reports
+//! a non-number), and `/exo/sensors.non_finite` lists every such number of the tick with its
+//! exact bits, so [`super::TickReader`] restores it bit for bit. A log without `/exo/sensors`
+//! (written before `TickRecord` v3) reads `null` back as NaN.
 //!
-//! Every message of a tick carries its `tick` number; the writer writes the nine tick channels
+//! Every message of a tick carries its `tick` number; the writer writes the ten tick channels
 //! of one record one after the other, which is how [`super::TickReader`] reassembles them.
+//! `/exo/sensors` holds the raw readings of the tick, the inputs replay feeds to the tick again
+//! ([`crate::replay`]); the other inputs (wrenches, load cell, drive state) are in
+//! `/exo/wrenches` and `/exo/actuator`.
 
 use serde::Serialize;
 use serde::ser::{SerializeMap, SerializeSeq, Serializer};
 use serde_json::{Value, json};
 
 use super::event::{EventKind, EventRecord};
-use crate::record::{MAX_HORIZON, MAX_JOINTS, TickRecord, fault};
+use crate::record::{FLOAT_FIELDS, MAX_HORIZON, MAX_JOINTS, TickRecord, fault, sensor};
 
 /// MCAP header profile of exo logs.
 pub const PROFILE: &str = "exo";
@@ -80,7 +86,7 @@ pub const FATIGUE: ChannelSpec = ChannelSpec {
 pub const MFAC: ChannelSpec = ChannelSpec {
     topic: "/exo/mfac",
     schema_name: "exo.Mfac",
-    description: "Assistance law and MFAC plan over the horizon (eqs 19-30), solver status, iterations, time and cost",
+    description: "Assistance law and MFAC plan over the horizon (eqs 19-30), solver status, path, work, time and cost",
 };
 /// The force loop and motor.
 pub const ACTUATOR: ChannelSpec = ChannelSpec {
@@ -100,6 +106,13 @@ pub const TIMING: ChannelSpec = ChannelSpec {
     schema_name: "exo.Timing",
     description: "Control-loop wake-up latency and compute time, s; overruns and dropped log records since start-up",
 };
+/// The raw sensor readings of the tick, the inputs of eq 1 and of replay.
+pub const SENSORS: ChannelSpec = ChannelSpec {
+    topic: "/exo/sensors",
+    schema_name: "exo.Sensors",
+    description: "Raw readings: IMU Euler angles, deg; reading timestamps, ns, and device statuses; outside request; force-loop \
+                  faults; exact bits of the tick's non-finite numbers",
+};
 /// Events: transitions, faults, commands.
 pub const EVENTS: ChannelSpec = ChannelSpec {
     topic: "/exo/events",
@@ -117,10 +130,16 @@ pub const CONFIG: ChannelSpec =
     ChannelSpec { topic: "/exo/config", schema_name: "exo.Config", description: "Configuration snapshot at start, as text" };
 
 /// The channels every tick writes, in the order they are written.
-pub const TICK_CHANNELS: [ChannelSpec; 9] = [JOINTS, WRENCHES, KNEE, ACTIVATION, FATIGUE, MFAC, ACTUATOR, SUPERVISOR, TIMING];
+pub const TICK_CHANNELS: [ChannelSpec; 10] =
+    [JOINTS, WRENCHES, KNEE, ACTIVATION, FATIGUE, MFAC, ACTUATOR, SUPERVISOR, TIMING, SENSORS];
+/// Tick channels a readable log may lack: logs written before `TickRecord` v3 have no
+/// `/exo/sensors` (and cannot be replayed).
+pub const OPTIONAL_TICK_CHANNELS: [ChannelSpec; 1] = [SENSORS];
 /// Every channel of an exo log.
-pub const ALL_CHANNELS: [ChannelSpec; 12] =
-    [JOINTS, WRENCHES, KNEE, ACTIVATION, FATIGUE, MFAC, ACTUATOR, SUPERVISOR, TIMING, EVENTS, LOG_STATS, CONFIG];
+pub const ALL_CHANNELS: [ChannelSpec; 13] =
+    [JOINTS, WRENCHES, KNEE, ACTIVATION, FATIGUE, MFAC, ACTUATOR, SUPERVISOR, TIMING, SENSORS, EVENTS, LOG_STATS, CONFIG];
+/// Names of the four IMUs in `/exo/sensors.imu`, in layout order ([`sensor::IMU0`] onwards).
+pub const IMU_NAMES: [&str; 4] = ["thigh", "calf", "rear_shoe", "front_shoe"];
 
 /// Names of the supervisor fault bits ([`fault`]), bit by bit.
 pub const FAULT_NAMES: [(u32, &str); 8] = [
@@ -152,6 +171,29 @@ pub fn law_name(code: u8) -> &'static str {
         0 => "none",
         1 => "constant",
         2 => "mfac",
+        _ => "unknown",
+    }
+}
+
+/// Name of a solver-path code ([`crate::record::SolverPathCode`]).
+pub fn solver_path_name(code: u8) -> &'static str {
+    match code {
+        0 => "none",
+        1 => "fallback",
+        2 => "warm",
+        3 => "active_set",
+        4 => "clarabel",
+        _ => "unknown",
+    }
+}
+
+/// Name of an outside-request code ([`TickRecord::request`]).
+pub fn request_name(code: u8) -> &'static str {
+    match code {
+        0 => "none",
+        1 => "emergency_stop",
+        2 => "stop",
+        3 => "reset",
         _ => "unknown",
     }
 }
@@ -230,6 +272,116 @@ impl Wrench {
     }
 }
 
+/// The four IMUs as an object keyed by [`IMU_NAMES`].
+struct Imus<'a>(&'a TickRecord);
+
+#[derive(Serialize)]
+struct ImuMsg {
+    yaw: f64,
+    pitch: f64,
+    roll: f64,
+    time_ns: u64,
+    status: u8,
+}
+
+impl Serialize for Imus<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let r = self.0;
+        let mut map = s.serialize_map(Some(IMU_NAMES.len()))?;
+        for (k, name) in IMU_NAMES.iter().enumerate() {
+            let e = &r.imu_euler_deg[3 * k..3 * k + 3];
+            let imu = ImuMsg {
+                yaw: e[0],
+                pitch: e[1],
+                roll: e[2],
+                time_ns: r.sensor_time_ns[sensor::IMU0 + k],
+                status: r.sensor_status[sensor::IMU0 + k],
+            };
+            map.serialize_entry(name, &imu)?;
+        }
+        map.end()
+    }
+}
+
+#[derive(Serialize)]
+struct StampMsg {
+    time_ns: u64,
+    status: u8,
+}
+
+impl StampMsg {
+    fn of(r: &TickRecord, index: usize) -> Self {
+        Self { time_ns: r.sensor_time_ns[index], status: r.sensor_status[index] }
+    }
+}
+
+#[derive(Serialize)]
+struct StatusMsg {
+    status: u8,
+}
+
+/// How many entries of `f64` field `name` the log writes: `q` up to `n_joints`, the plans up
+/// to `horizon`, every other field whole.
+fn logged_len(name: &str, len: usize, r: &TickRecord) -> usize {
+    match name {
+        "q" => (r.n_joints as usize).min(len),
+        "plan_p" | "plan_force" | "plan_fatigue" => (r.horizon as usize).min(len),
+        _ => len,
+    }
+}
+
+/// Name of a non-finite value as `/exo/sensors.non_finite` writes it.
+fn non_finite_name(x: f64) -> &'static str {
+    if x.is_nan() {
+        "NaN"
+    } else if x > 0.0 {
+        "inf"
+    } else {
+        "-inf"
+    }
+}
+
+#[derive(Serialize)]
+struct NonFiniteEntry {
+    field: &'static str,
+    index: usize,
+    value: &'static str,
+    bits: u64,
+}
+
+/// Every non-finite number the log writes for a record (as `null`), with its exact bits.
+struct NonFinite<'a>(&'a TickRecord);
+
+impl Serialize for NonFinite<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let r = self.0;
+        let mut seq = s.serialize_seq(None)?;
+        for (name, values) in FLOAT_FIELDS.iter().zip(r.floats()) {
+            for (index, &x) in values[..logged_len(name, values.len(), r)].iter().enumerate() {
+                if !x.is_finite() {
+                    seq.serialize_element(&NonFiniteEntry { field: name, index, value: non_finite_name(x), bits: x.to_bits() })?;
+                }
+            }
+        }
+        seq.end()
+    }
+}
+
+#[derive(Serialize)]
+struct SensorsMsg<'a> {
+    tick: u64,
+    imu: Imus<'a>,
+    wrench_front: StampMsg,
+    wrench_rear: StampMsg,
+    load_cell: StampMsg,
+    actuator: StatusMsg,
+    request: &'static str,
+    request_code: u8,
+    force_loop_faults: u32,
+    force_loop_fault_names: FaultNames,
+    non_finite: NonFinite<'a>,
+}
+
 #[derive(Serialize)]
 struct JointsMsg<'a> {
     tick: u64,
@@ -278,6 +430,8 @@ struct MfacMsg<'a> {
     law: &'static str,
     law_code: u8,
     status: u8,
+    path: &'static str,
+    path_code: u8,
     iterations: u32,
     time: f64,
     cost: f64,
@@ -315,6 +469,7 @@ struct TimingMsg {
     compute_time: f64,
     overruns: u64,
     dropped_records: u64,
+    force_overruns: u64,
 }
 
 #[derive(Serialize)]
@@ -408,6 +563,8 @@ impl Encoder {
                     law: law_name(r.law),
                     law_code: r.law,
                     status: r.solver_status,
+                    path: solver_path_name(r.solver_path),
+                    path_code: r.solver_path,
                     iterations: r.solver_iterations,
                     time: r.solver_time,
                     cost: r.solver_cost,
@@ -440,7 +597,7 @@ impl Encoder {
                     fault_names: FaultNames(r.faults),
                 },
             ),
-            _ => serde_json::to_writer(
+            8 => serde_json::to_writer(
                 out,
                 &TimingMsg {
                     tick,
@@ -448,6 +605,23 @@ impl Encoder {
                     compute_time: r.compute_time,
                     overruns: r.overruns,
                     dropped_records: r.dropped_records,
+                    force_overruns: r.force_overruns,
+                },
+            ),
+            _ => serde_json::to_writer(
+                out,
+                &SensorsMsg {
+                    tick,
+                    imu: Imus(r),
+                    wrench_front: StampMsg::of(r, sensor::WRENCH_FRONT),
+                    wrench_rear: StampMsg::of(r, sensor::WRENCH_REAR),
+                    load_cell: StampMsg::of(r, sensor::LOAD_CELL),
+                    actuator: StatusMsg { status: r.sensor_status[sensor::ACTUATOR] },
+                    request: request_name(r.request),
+                    request_code: r.request,
+                    force_loop_faults: r.force_loop_faults,
+                    force_loop_fault_names: FaultNames(r.force_loop_faults),
+                    non_finite: NonFinite(r),
                 },
             ),
         }
@@ -514,6 +688,23 @@ fn fault_names(description: &str) -> Value {
         "items": { "type": "string", "description": format!("one of {} or bit_<n>", names.join(", ")) },
         "description": description,
     })
+}
+
+/// Timestamp and status of one reading.
+fn stamp(description: &str, with_angles: bool) -> Value {
+    let time = ("time_ns", integer("when the reading was sampled, ns on the device clock"));
+    let status = (
+        "status",
+        integer("0 answered; else the device error: 1 timeout, 2 disconnected, 3 out of range, 4 protocol, 5 bus off, 6 other"),
+    );
+    if with_angles {
+        object(
+            description,
+            &[("yaw", number("yaw, deg")), ("pitch", number("pitch, deg")), ("roll", number("roll, deg")), time, status],
+        )
+    } else {
+        object(description, &[time, status])
+    }
 }
 
 fn tick() -> (&'static str, Value) {
@@ -614,7 +805,16 @@ pub fn schema(spec: &ChannelSpec, joint_names: &[String]) -> Value {
                 ),
                 ("law_code", integer("law as its code: 0 none, 1 constant, 2 mfac")),
                 ("status", integer("solver status code of the assistance law (0 when no solver ran)")),
-                ("iterations", integer("solver iterations (sequential QPs) of this tick")),
+                (
+                    "path",
+                    json!({
+                        "type": "string",
+                        "enum": ["none", "fallback", "warm", "active_set", "clarabel", "unknown"],
+                        "description": "which MFAC solver path answered",
+                    }),
+                ),
+                ("path_code", integer("path as its code: 0 none (no solver ran), 1 fallback, 2 warm, 3 active_set, 4 clarabel")),
+                ("iterations", integer("solver work of this tick: Clarabel QP solves plus active-set iterations")),
                 ("time", number("solver wall time, s")),
                 ("cost", number("MFAC cost J of the returned plan (eq 26)")),
                 ("horizon", integer("valid entries of the plans")),
@@ -657,8 +857,55 @@ pub fn schema(spec: &ChannelSpec, joint_names: &[String]) -> Value {
                 ("compute_time", number("compute time of this tick, s")),
                 ("overruns", integer("control-loop overruns since start-up")),
                 ("dropped_records", integer("log records dropped (queue full) since start-up")),
+                ("force_overruns", integer("1 kHz force-loop overruns since start-up")),
             ],
         ),
+        "/exo/sensors" => {
+            let imus: Vec<(&str, Value)> =
+                IMU_NAMES.iter().map(|name| (*name, stamp(&format!("{name} IMU: Euler angles, timestamp, status"), true))).collect();
+            let non_finite = object(
+                "a non-finite number of this tick, written as null where it belongs",
+                &[
+                    ("field", json!({ "type": "string", "enum": FLOAT_FIELDS, "description": "TickRecord field" })),
+                    ("index", integer("element of the field (0 for a scalar)")),
+                    ("value", json!({ "type": "string", "enum": ["NaN", "inf", "-inf"], "description": "what it is" })),
+                    ("bits", integer("its IEEE 754 bits, as an unsigned 64-bit integer")),
+                ],
+            );
+            object(
+                spec.description,
+                &[
+                    tick(),
+                    ("imu", object("the four IMUs, the input of eq 1", &imus)),
+                    ("wrench_front", stamp("front FT sensor (its wrench is in /exo/wrenches)", false)),
+                    ("wrench_rear", stamp("rear FT sensor (its wrench is in /exo/wrenches)", false)),
+                    ("load_cell", stamp("load cell (its force is /exo/actuator.force_measured)", false)),
+                    (
+                        "actuator",
+                        object("the drive (its state is in /exo/actuator)", &[("status", integer("0 answered; else the device error code"))]),
+                    ),
+                    (
+                        "request",
+                        json!({
+                            "type": "string",
+                            "enum": ["none", "emergency_stop", "stop", "reset", "unknown"],
+                            "description": "outside request applied this tick",
+                        }),
+                    ),
+                    ("request_code", integer("request as its code: 0 none, 1 emergency stop, 2 stop, 3 reset")),
+                    ("force_loop_faults", integer("fault bits the 1 kHz force loop reported to this tick")),
+                    ("force_loop_fault_names", fault_names("names of the force loop's fault bits")),
+                    (
+                        "non_finite",
+                        json!({
+                            "type": "array",
+                            "items": non_finite,
+                            "description": "every non-finite number of the tick's messages (JSON has no NaN or infinity), with its bits",
+                        }),
+                    ),
+                ],
+            )
+        }
         "/exo/events" => {
             let kinds: Vec<&str> = EventKind::ALL.iter().map(|k| k.name()).chain(["unknown"]).collect();
             object(
@@ -738,6 +985,48 @@ mod tests {
         enc.tick_message(5, &r, &mut out).unwrap();
         let v: Value = serde_json::from_slice(&out).unwrap();
         assert_eq!(v["plan_p"].as_array().unwrap().len(), MAX_HORIZON);
+    }
+
+    #[test]
+    fn the_sensor_message_names_the_imus_and_lists_non_finite_numbers() {
+        let mut r = TickRecord { n_joints: 2, horizon: 1, request: 1, force_loop_faults: fault::ACTUATOR, ..TickRecord::default() };
+        r.imu_euler_deg[4] = f64::NAN;
+        r.imu_euler_deg[5] = -3.5;
+        r.sensor_time_ns[sensor::IMU0 + 1] = 42;
+        r.sensor_status[sensor::LOAD_CELL] = 2;
+        r.q[5] = f64::NAN; // beyond n_joints: not in the log, so not listed
+        r.plan_force[0] = f64::NEG_INFINITY;
+        let mut out = Vec::new();
+        Encoder::new(&[]).tick_message(9, &r, &mut out).unwrap();
+        let v: Value = serde_json::from_slice(&out).unwrap();
+        assert_eq!(v["imu"]["calf"], json!({ "yaw": 0.0, "pitch": null, "roll": -3.5, "time_ns": 42, "status": 0 }));
+        assert_eq!(v["load_cell"], json!({ "time_ns": 0, "status": 2 }));
+        assert_eq!((&v["request"], &v["request_code"]), (&json!("emergency_stop"), &json!(1)));
+        assert_eq!(v["force_loop_fault_names"], json!(["actuator"]));
+        assert_eq!(
+            v["non_finite"],
+            json!([
+                { "field": "plan_force", "index": 0, "value": "-inf", "bits": f64::NEG_INFINITY.to_bits() },
+                { "field": "imu_euler_deg", "index": 4, "value": "NaN", "bits": f64::NAN.to_bits() },
+            ])
+        );
+    }
+
+    #[test]
+    fn every_tick_message_has_exactly_the_fields_its_schema_requires() {
+        let r = TickRecord { n_joints: 3, horizon: 2, ..TickRecord::default() };
+        let enc = Encoder::new(&[]);
+        let mut out = Vec::new();
+        for (index, spec) in TICK_CHANNELS.iter().enumerate() {
+            enc.tick_message(index, &r, &mut out).unwrap();
+            let v: Value = serde_json::from_slice(&out).unwrap();
+            let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+            keys.sort_unstable();
+            let s = schema(spec, &[]);
+            let mut required: Vec<&str> = s["required"].as_array().unwrap().iter().map(|k| k.as_str().unwrap()).collect();
+            required.sort_unstable();
+            assert_eq!(keys, required, "{}", spec.topic);
+        }
     }
 
     #[test]

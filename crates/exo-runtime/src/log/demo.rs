@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use super::LogError;
 use super::event::{EventKind, EventRecord};
 use super::writer::{LogOptions, LogSummary, LogWriter};
-use crate::record::{FatigueModeCode, LawCode, SupervisorCode, TickRecord, fault};
+use crate::record::{FatigueModeCode, LawCode, SupervisorCode, TickRecord, fault, sensor};
 
 /// Joint names of the demo (those of the template leg, eq 1).
 pub const DEMO_JOINT_NAMES: [&str; 5] = ["knee_sagittal", "knee_coronal", "ankle_flexion", "ankle_inversion", "mtp"];
@@ -76,6 +76,26 @@ pub fn synthetic_tick(tick: u64) -> TickRecord {
         dropped_records: 0,
         ..TickRecord::default()
     };
+    // Raw readings: IMU angles consistent with the joints, readings 1-3 ms old, a lost load
+    // cell reading every 500 ticks, a stop request at tick 1500.
+    for k in 0..4 {
+        let lag = k as f64 * 0.1;
+        r.imu_euler_deg[3 * k..3 * k + 3].copy_from_slice(&[
+            5.0 * k as f64 + (0.1 * phase).sin(),
+            -flexion.to_degrees() * (1.0 - lag),
+            2.0 * (phase + lag).cos(),
+        ]);
+        r.sensor_time_ns[sensor::IMU0 + k] = r.time_ns.saturating_sub(1_000_000 + 250_000 * k as u64);
+    }
+    for i in [sensor::WRENCH_FRONT, sensor::WRENCH_REAR, sensor::LOAD_CELL] {
+        r.sensor_time_ns[i] = r.time_ns.saturating_sub(2_000_000 + (tick % 5) * 200_000);
+    }
+    if tick % 500 == 499 {
+        r.sensor_status[sensor::LOAD_CELL] = 1;
+        r.force_loop_faults = fault::SENSOR_LOST;
+    }
+    r.request = if tick == 1500 { 2 } else { 0 };
+    r.solver_path = 2 + (tick % 3) as u8;
     r.q[..5].copy_from_slice(&[-flexion, 0.02 * phase.sin(), 0.35 * flexion, 0.01 * phase.cos(), 0.05 * flexion]);
     r.wrench_front = [2.0 * phase.sin(), 1.0, 120.0 + 40.0 * phase.sin(), 0.5, -3.0 * phase.cos(), 0.1];
     r.wrench_rear = [-1.0, 0.5 * phase.cos(), 250.0 - 40.0 * phase.sin(), -0.2, 2.0, 0.05 * phase.sin()];

@@ -24,7 +24,7 @@
 //!   SIGKILL) loses at most about that much; `fsync` runs every [`LogOptions::sync_interval`].
 //! - [`info`], [`check`], [`recover`] and [`export_csv`] are the library side of
 //!   `exo log info|check|recover|export-csv`; [`TickReader`] reads the ticks of a log back into
-//!   [`TickRecord`]s (for replay and tests).
+//!   [`TickRecord`]s, bit for bit (for replay and tests).
 //!
 //! Time: a message's log and publish time are `start_unix_ns + time_ns`, where `start_unix_ns`
 //! is the wall-clock start of the session (stored in the `exo.session` metadata record and in
@@ -50,6 +50,8 @@ pub use csv::{CsvFile, CsvReport, default_csv_dir, export_csv};
 pub use event::{EVENT_MESSAGE_LEN, EventKind, EventRecord};
 pub use logger::Logger;
 pub use read::TickReader;
+#[cfg(test)]
+pub(crate) use read::copy_without_channel;
 pub use recover::{RecoverReport, default_recovered_path, recover};
 pub use writer::{Compression, LogOptions, LogSummary, LogWriter, MAX_QUEUE_CAPACITY};
 

@@ -159,7 +159,7 @@ pub struct LogSummary {
     pub events_written: u64,
     /// Records dropped because the queue was full.
     pub dropped_records: u64,
-    /// MCAP messages written (nine per tick, one per event, statistics, configuration).
+    /// MCAP messages written (ten per tick, one per event, statistics, configuration).
     pub messages: u64,
     /// Chunks in the file (one at least every `flush_interval`, plus the header's).
     pub chunks: u64,
@@ -262,7 +262,7 @@ struct Session<W: Write + Seek> {
     sync_interval: Option<Duration>,
     poll_interval: Duration,
     start_unix_ns: u64,
-    tick_channels: [u16; 9],
+    tick_channels: [u16; TICK_CHANNELS.len()],
     events_channel: u16,
     stats_channel: u16,
     /// Next sequence number per channel id.

@@ -1,0 +1,111 @@
+//! `exo-controller`: the device binary (issue 6). Runs the controller of one device from its
+//! TOML configuration (the bundled default without `--config`: the simulated S1, static squat,
+//! MFAC, the bundled GPR model), prints a summary and leaves an MCAP log; `--check-config`
+//! only validates; `--replay FILE.mcap` re-runs a recorded session through the same tick.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use exo_runtime::config::{Config, DEFAULT_CONFIG, Pace};
+use exo_runtime::runner::{RunOptions, run};
+
+/// The bundled default model, embedded so the default configuration runs from any directory.
+const DEFAULT_MODEL: &str = include_str!("../models/s1-default.gpr.json");
+
+#[derive(Debug, Parser)]
+#[command(name = "exo-controller", version, about = "Run the fatigue-aware knee exoskeleton controller of one device")]
+struct Args {
+    /// The device's TOML configuration (default: the bundled config/default.toml, simulated S1).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// MCAP log to write (default: logging.path of the config, `exo-session.mcap`).
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Longest run, s (default: run.duration_s of the config).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Validate the configuration (and load its models) and exit.
+    #[arg(long)]
+    check_config: bool,
+    /// Pace of a simulated run: `fast` (lock-step, as fast as possible) or `realtime`.
+    #[arg(long)]
+    pace: Option<String>,
+    /// Write the loop-timing report (Markdown) here.
+    #[arg(long)]
+    timing_report: Option<PathBuf>,
+    /// Replay a recorded MCAP log through the tick with this configuration and compare.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// Do not write a log.
+    #[arg(long)]
+    no_log: bool,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match main_with(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("exo-controller: error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn main_with(args: &Args) -> Result<(), String> {
+    // First, so a SIGINT/SIGTERM during start-up is an emergency stop too, not a kill.
+    exo_runtime::realtime::install_signal_handlers()?;
+    let (config, text, embedded) = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+            let base = path.parent().map(PathBuf::from).unwrap_or_default();
+            (Config::from_toml_str(&text, &base).map_err(|e| format!("{}: {e}", path.display()))?, text, None)
+        }
+        None => (Config::bundled_default().map_err(|e| e.to_string())?, DEFAULT_CONFIG.to_owned(), Some(DEFAULT_MODEL)),
+    };
+    if let Some(d) = args.duration
+        && !(d.is_finite() && d > 0.0 && d <= 86_400.0)
+    {
+        return Err(format!("--duration = {d} is outside (0, 86400] s"));
+    }
+    let pace = match args.pace.as_deref() {
+        None => None,
+        Some("fast") => Some(Pace::Fast),
+        Some("realtime") => Some(Pace::Realtime),
+        Some(other) => return Err(format!("--pace = {other:?} is not allowed: \"fast\" or \"realtime\"")),
+    };
+    if args.check_config {
+        exo_runtime::controller::load_gpr(&config, embedded).map_err(|e| e.to_string())?;
+        exo_runtime::controller::leg_model(&config).map_err(|e| e.to_string())?;
+        println!("config OK: device {} ({} backend), law {}", config.device.name, config.device.backend, config.law.kind);
+        return Ok(());
+    }
+    if let Some(path) = &args.replay {
+        let report = exo_runtime::replay::replay_file(&config, path, embedded).map_err(|e| e.to_string())?;
+        println!(
+            "replayed {} ticks of {}: {} differ from the recording{}; last F_ref recorded {:.3} N, replayed {:.3} N; V {:.4} / {:.4}",
+            report.ticks,
+            path.display(),
+            report.differing,
+            report.first_difference.map(|t| format!(" (first at tick {t})")).unwrap_or_default(),
+            report.last_force.0,
+            report.last_force.1,
+            report.last_fatigue.0,
+            report.last_fatigue.1
+        );
+        return if report.differing == 0 { Ok(()) } else { Err("the replay differs from the recording".into()) };
+    }
+    let options = RunOptions {
+        log_path: args.log.clone(),
+        duration_s: args.duration,
+        pace,
+        timing_report: args.timing_report.clone(),
+        config_text: text,
+        embedded_model: embedded,
+        no_log: args.no_log,
+    };
+    let summary = run(&config, &options).map_err(|e| e.to_string())?;
+    print!("{summary}");
+    Ok(())
+}

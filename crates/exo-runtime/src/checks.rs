@@ -1,0 +1,248 @@
+//! Stale and implausible sensor detection for the supervisor (issue 6, item 3): each control
+//! tick's readings are checked for device errors, NaN, stale or future timestamps
+//! ([`exo_hal::check::check_reading`]), values outside the sensor's plausible range, jumps no
+//! body can make in one control period ([`exo_hal::check::JumpDetector`]) and IMUs stuck on one
+//! value ([`exo_hal::check::StuckDetector`]). The result is [`fault`] bits. Allocation-free.
+//! Implements no equation; it guards the inputs of eqs 1-6.
+
+use core::time::Duration;
+
+use exo_core::imu::EulerYpr;
+use exo_hal::check::{CheckError, JumpDetector, StuckDetector, check_reading};
+use exo_hal::{ActuatorState, ErrorKind, Stamped};
+
+use crate::config::ChecksConfig;
+use crate::record::fault;
+
+/// One reading of a tick: the value, its timestamp and whether the device answered
+/// (`status` 0; else [`crate::record::sensor::status_code`] of its error kind).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reading<T> {
+    /// The value (meaningless when `status != 0`).
+    pub value: T,
+    /// When it was sampled, on the device clock.
+    pub timestamp: Duration,
+    /// 0: answered; else 1 + the error kind's code.
+    pub status: u8,
+}
+
+impl<T: Copy + Default> Reading<T> {
+    /// From a device's answer.
+    pub fn from_result<E: exo_hal::Error>(r: Result<Stamped<T>, E>) -> Self {
+        match r {
+            Ok(s) => Self { value: s.value, timestamp: s.timestamp, status: 0 },
+            Err(e) => Self { value: T::default(), timestamp: Duration::ZERO, status: crate::record::sensor::status_code(Some(e.kind())) },
+        }
+    }
+}
+
+/// Every reading of one control tick, as the device traits (or a replayed log) gave them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorFrame {
+    /// Time of the tick on the device clock.
+    pub now: Duration,
+    /// The four IMUs in layout order (thigh, calf, rear shoe, front shoe).
+    pub imus: [Reading<EulerYpr>; 4],
+    /// Front FT sensor, `[f; tau]`.
+    pub wrench_front: Reading<[f64; 6]>,
+    /// Rear FT sensor.
+    pub wrench_rear: Reading<[f64; 6]>,
+    /// Load cell, N.
+    pub load_cell: Reading<f64>,
+    /// The drive's state.
+    pub actuator: Reading<ActuatorState>,
+}
+
+fn device_bits(status: u8) -> u32 {
+    match status {
+        0 => 0,
+        // Timeout, disconnected, bus off: the sensor is gone.
+        1 | 2 | 5 => fault::SENSOR_LOST,
+        _ => fault::IMPLAUSIBLE_SENSOR,
+    }
+}
+
+fn check_bits<T: exo_hal::check::Finite + Copy>(r: &Reading<T>, now: Duration, max_age: Duration) -> u32 {
+    match check_reading::<T, ErrorKind>(&Stamped::new(r.timestamp, r.value), now, max_age) {
+        Ok(()) => 0,
+        Err(CheckError::Stale { .. } | CheckError::FromFuture { .. }) => fault::STALE_SENSOR,
+        Err(_) => fault::IMPLAUSIBLE_SENSOR,
+    }
+}
+
+/// Fault bits of one reading: the device's error, else NaN, stale or future-dated.
+pub(crate) fn reading_bits<T: exo_hal::check::Finite + Copy>(r: &Reading<T>, now: Duration, max_age: Duration) -> u32 {
+    if r.status != 0 { device_bits(r.status) } else { check_bits(r, now, max_age) }
+}
+
+/// The checks' state (last accepted values, repeat counters).
+#[derive(Debug, Clone)]
+pub struct SensorChecks {
+    settings: ChecksConfig,
+    max_age: Duration,
+    imu_jump: [JumpDetector<EulerYpr>; 4],
+    imu_stuck: [StuckDetector<EulerYpr>; 4],
+    wrench_jump: [JumpDetector<f64>; 12],
+    wrench_stuck: [StuckDetector<[f64; 6]>; 2],
+    load_jump: JumpDetector<f64>,
+    load_stuck: StuckDetector<f64>,
+    /// Which sensor raised the last fault (index of [`crate::record::sensor::NAMES`]).
+    last_culprit: Option<usize>,
+}
+
+impl SensorChecks {
+    /// Checks with the `[checks]` thresholds.
+    pub fn new(settings: ChecksConfig) -> Self {
+        Self {
+            settings,
+            max_age: Duration::from_secs_f64(settings.max_age_ms / 1e3),
+            imu_jump: [JumpDetector::new(settings.imu_jump_deg); 4],
+            imu_stuck: [StuckDetector::new(settings.imu_stuck_ticks); 4],
+            wrench_jump: [JumpDetector::new(settings.wrench_jump); 12],
+            wrench_stuck: [StuckDetector::new(settings.value_stuck_ticks); 2],
+            load_jump: JumpDetector::new(settings.load_cell_jump_n),
+            load_stuck: StuckDetector::new(settings.value_stuck_ticks),
+            last_culprit: None,
+        }
+    }
+
+    /// Forgets the last accepted values (after a reset).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.settings);
+    }
+
+    /// The sensor that raised the last fault, by index of [`crate::record::sensor::NAMES`].
+    pub fn last_culprit(&self) -> Option<usize> {
+        self.last_culprit
+    }
+
+    /// The fault bits of `frame` (0: every reading usable). `load_cell_used`: whether the load
+    /// cell feeds this tick.
+    pub fn check(&mut self, frame: &SensorFrame) -> u32 {
+        let now = frame.now;
+        let mut all = 0;
+        fn note(culprit: &mut Option<usize>, bits: u32, index: usize, all: &mut u32) {
+            if bits != 0 && *all == 0 {
+                *culprit = Some(index);
+            }
+            *all |= bits;
+        }
+        for k in 0..4 {
+            let r = &frame.imus[k];
+            let mut bits = device_bits(r.status);
+            if bits == 0 {
+                bits = check_bits(r, now, self.max_age);
+            }
+            if bits == 0 {
+                let v = r.value;
+                let in_range = v.pitch_deg.abs() <= 90.0 && v.roll_deg.abs() <= 180.0 && v.yaw_deg.abs() <= 180.0;
+                let stuck = self.imu_stuck[k].update(v);
+                let jumped = self.imu_jump[k].update(v);
+                if !in_range || stuck || jumped {
+                    bits = fault::IMPLAUSIBLE_SENSOR;
+                }
+            }
+            note(&mut self.last_culprit, bits, k, &mut all);
+        }
+        for (j, r) in [frame.wrench_front, frame.wrench_rear].iter().enumerate() {
+            let mut bits = device_bits(r.status);
+            if bits == 0 {
+                let w = exo_core::kinematics::Wrench::from_column_slice(&r.value);
+                bits = check_bits(&Reading { value: w, timestamp: r.timestamp, status: 0 }, now, self.max_age);
+            }
+            if bits == 0 {
+                let mut bad = self.wrench_stuck[j].update(r.value);
+                for (i, &v) in r.value.iter().enumerate() {
+                    // Every detector sees every reading (no short-circuit), so their state stays current.
+                    let jumped = self.wrench_jump[6 * j + i].update(v);
+                    bad |= jumped || v.abs() > self.settings.wrench_max;
+                }
+                if bad {
+                    bits = fault::IMPLAUSIBLE_SENSOR;
+                }
+            }
+            note(&mut self.last_culprit, bits, 4 + j, &mut all);
+        }
+        let r = &frame.load_cell;
+        let mut bits = device_bits(r.status);
+        if bits == 0 {
+            bits = check_bits(r, now, self.max_age);
+        }
+        if bits == 0 {
+            let max = self.settings.load_cell_max_n;
+            let jumped = self.load_jump.update(r.value);
+            let stuck = self.load_stuck.update(r.value);
+            if jumped || stuck || r.value > max || r.value < -0.1 * max {
+                bits = fault::IMPLAUSIBLE_SENSOR;
+            }
+        }
+        note(&mut self.last_culprit, bits, 6, &mut all);
+        let a = &frame.actuator;
+        let bits = if a.status != 0 || !a.value.faults.is_empty() { fault::ACTUATOR } else { 0 };
+        note(&mut self.last_culprit, bits, 7, &mut all);
+        all
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn good(t: Duration) -> SensorFrame {
+        let mut f = SensorFrame { now: t, ..SensorFrame::default() };
+        for (k, imu) in f.imus.iter_mut().enumerate() {
+            *imu = Reading { value: EulerYpr::new(10.0 + k as f64, 1.0 + t.as_secs_f64(), 2.0), timestamp: t, status: 0 };
+        }
+        f.wrench_front = Reading { value: [0.0, 0.0, 300.0, 0.0, 0.0, 0.0], timestamp: t, status: 0 };
+        f.wrench_rear = f.wrench_front;
+        f.load_cell = Reading { value: 5.0, timestamp: t, status: 0 };
+        f.actuator = Reading { value: ActuatorState::default(), timestamp: t, status: 0 };
+        f
+    }
+
+    #[test]
+    fn each_kind_of_bad_reading_raises_its_bit() {
+        let mut c = SensorChecks::new(ChecksConfig::default());
+        let t = Duration::from_millis(100);
+        assert_eq!(c.check(&good(t)), 0);
+        let mut f = good(t + Duration::from_millis(10));
+        f.imus[2].value.pitch_deg = f64::NAN;
+        assert_eq!(c.check(&f), fault::IMPLAUSIBLE_SENSOR);
+        assert_eq!(c.last_culprit(), Some(2));
+        let mut f = good(t + Duration::from_millis(20));
+        f.load_cell.timestamp = Duration::from_millis(50);
+        assert_eq!(c.check(&f), fault::STALE_SENSOR);
+        let mut f = good(t + Duration::from_millis(30));
+        f.wrench_rear.status = 1;
+        assert_eq!(c.check(&f), fault::SENSOR_LOST);
+        let mut f = good(t + Duration::from_millis(40));
+        f.wrench_front.value[2] += 1000.0;
+        assert_eq!(c.check(&f), fault::IMPLAUSIBLE_SENSOR, "a jump");
+        let mut f = good(t + Duration::from_millis(50));
+        f.load_cell.value = 1e4;
+        assert_eq!(c.check(&f), fault::IMPLAUSIBLE_SENSOR, "out of range");
+        let mut f = good(t + Duration::from_millis(60));
+        f.actuator.value.faults = exo_hal::FaultFlags::OVER_CURRENT;
+        assert_eq!(c.check(&f), fault::ACTUATOR);
+        assert_eq!(c.check(&good(t + Duration::from_millis(70))), 0, "good readings pass again");
+    }
+
+    #[test]
+    fn a_frozen_imu_is_flagged() {
+        let mut c = SensorChecks::new(ChecksConfig::default());
+        let mut f = good(Duration::from_millis(10));
+        let mut bits = 0;
+        for k in 0..6u64 {
+            f.now = Duration::from_millis(10 + 10 * k);
+            for imu in &mut f.imus {
+                imu.timestamp = f.now;
+            }
+            f.wrench_front.timestamp = f.now;
+            f.wrench_rear.timestamp = f.now;
+            f.load_cell.timestamp = f.now;
+            bits |= c.check(&f);
+        }
+        assert_eq!(bits, fault::IMPLAUSIBLE_SENSOR);
+    }
+}

@@ -1,0 +1,436 @@
+//! The two sides of the controller and the simulated device they drive (issue 6, item 2):
+//!
+//! - [`ControlSide`], the 100 Hz tick's thread: reads the IMUs and shoe sensors through the
+//!   device traits, takes the force loop's load-cell and drive readings and fault bits from the
+//!   [`LoopLink`], runs [`ControlTick`] (supervisor requests and IPC commands are applied
+//!   between ticks) and publishes F_ref on the link;
+//! - [`ForceSide`], the 1 kHz force loop's thread: owns the load cell and the drive, steps
+//!   [`ForceLoop`] on the latest F_ref, publishes its readings and faults;
+//! - [`SimController`]: both sides and the simulator in lock-step on one thread, 1 ms at a time
+//!   (force loop, control tick every 10th step, simulator), which makes a run deterministic and
+//!   replayable; [`SimController::into_parts`] hands the sides to the two-thread executor of
+//!   [`crate::runner`].
+//!
+//! No equation of its own.
+
+use core::time::Duration;
+
+use std::time::Instant;
+
+use exo_gpr::AnyModel;
+use exo_hal::sim::{SimActuator, SimClock, SimImu, SimLoadCell, SimWrenchSensor, Simulator};
+use exo_hal::{Clock, LoadCell, OrientationSensor, TendonActuator, WrenchSensor};
+
+use crate::checks::{Reading, SensorFrame};
+use crate::link::LoopLink;
+use crate::config::{Config, LawKind};
+use crate::force_loop::ForceLoop;
+use crate::ipc::{AssistanceLaw as IpcLaw, Command, Refusal, RefusalReason, Reply};
+use crate::record::{SupervisorCode, TickRecord};
+use crate::supervisor::{Request, ResetRefused};
+use crate::tick::{ControlTick, FORCE_STEPS_PER_TICK, TickOutput};
+
+/// Why a controller could not be built or run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ControllerError {
+    /// The configuration.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// The simulator.
+    #[error("simulator: {0}")]
+    Sim(String),
+    /// The leg model file.
+    #[error("subject.urdf: {0}")]
+    Model(String),
+    /// The GPR model file.
+    #[error("subject.gpr_model {path}: {reason}")]
+    GprModel {
+        /// The file.
+        path: String,
+        /// Why it cannot be used.
+        reason: String,
+    },
+    /// The tick.
+    #[error(transparent)]
+    Tick(#[from] crate::tick::TickError),
+    /// The force loop's settings.
+    #[error("force_loop: {0}")]
+    ForceLoop(String),
+    /// The log.
+    #[error("logging: {0}")]
+    Log(#[from] crate::log::LogError),
+    /// IPC.
+    #[error("ipc: {0}")]
+    Ipc(#[from] crate::ipc::IpcError),
+    /// A replay input.
+    #[error("replay: {0}")]
+    Replay(String),
+}
+
+/// Loads the GPR model the configuration names; `embedded` is the text of the bundled default
+/// model, used instead of the file when the path is the default's.
+pub fn load_gpr(config: &Config, embedded: Option<&str>) -> Result<AnyModel, ControllerError> {
+    let path = &config.subject.gpr_model;
+    let result = if let Some(text) = embedded.filter(|_| path == crate::config::DEFAULT_GPR_MODEL_PATH) {
+        AnyModel::from_json_bytes(text.as_bytes())
+    } else {
+        AnyModel::load(config.resolve(path))
+    };
+    result.map_err(|e| ControllerError::GprModel { path: config.resolve(path).display().to_string(), reason: e.to_string() })
+}
+
+/// The leg model the configuration names: the simulated subject's scaled template (`sim`) or a
+/// URDF file.
+pub fn leg_model(config: &Config) -> Result<exo_core::model::LegModel, ControllerError> {
+    if config.subject.urdf == "sim" {
+        let sc = crate::sim_backend::sim_config(config).map_err(ControllerError::Sim)?;
+        let (model, _) = exo_hal::sim::subject::leg_model(&sc.template_urdf, &sc.subject.body, sc.device_worn)
+            .map_err(|e| ControllerError::Model(e.to_string()))?;
+        Ok(model)
+    } else {
+        exo_core::model::LegModel::from_urdf_file(config.resolve(&config.subject.urdf)).map_err(|e| ControllerError::Model(e.to_string()))
+    }
+}
+
+/// Reads the control thread's sensors through the device traits; the load cell and the drive
+/// state are the force loop's latest readings from `link`.
+pub fn read_frame<C, I, W>(clock: &C, imus: &mut [I; 4], front: &mut W, rear: &mut W, link: &LoopLink) -> SensorFrame
+where
+    C: Clock,
+    I: OrientationSensor,
+    W: WrenchSensor,
+{
+    let mut frame = SensorFrame { now: clock.now(), ..SensorFrame::default() };
+    for (r, imu) in frame.imus.iter_mut().zip(imus.iter_mut()) {
+        *r = Reading::from_result(imu.read_orientation());
+    }
+    let wrench = |w: &mut W| {
+        Reading::from_result(w.read_wrench().map(|s| {
+            s.map(|v| {
+                let mut a = [0.0; 6];
+                a.copy_from_slice(v.as_slice());
+                a
+            })
+        }))
+    };
+    frame.wrench_front = wrench(front);
+    frame.wrench_rear = wrench(rear);
+    let force = link.readings();
+    frame.load_cell = force.load_cell;
+    frame.actuator = force.actuator;
+    frame
+}
+
+/// The control tick with its sensors: the 100 Hz side.
+pub struct ControlSide<C, I, W> {
+    tick: ControlTick,
+    clock: C,
+    imus: [I; 4],
+    front: W,
+    rear: W,
+    output: TickOutput,
+    pending: Request,
+    energy_at_tick: f64,
+}
+
+impl<C, I, W> core::fmt::Debug for ControlSide<C, I, W> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ControlSide").field("tick", &self.tick).field("output", &self.output).finish_non_exhaustive()
+    }
+}
+
+impl<C: Clock, I: OrientationSensor, W: WrenchSensor> ControlSide<C, I, W> {
+    /// The side of `tick` reading `imus` (layout order) and the shoe's two FT sensors.
+    pub fn new(tick: ControlTick, clock: C, imus: [I; 4], front: W, rear: W, f_min: f64) -> Self {
+        Self {
+            tick,
+            clock,
+            imus,
+            front,
+            rear,
+            output: TickOutput { force_ref: f_min, motor_enabled: false, velocity_ff: 0.0 },
+            pending: Request::None,
+            energy_at_tick: 0.0,
+        }
+    }
+
+    /// One control tick: sensors in, F_ref out on `link` (published before any bookkeeping, so
+    /// the force loop has it as early as possible). Allocation-free after start-up (MFAC's
+    /// Clarabel fallback aside).
+    pub fn run(&mut self, link: &LoopLink) -> TickOutput {
+        let started = Instant::now();
+        let frame = read_frame(&self.clock, &mut self.imus, &mut self.front, &mut self.rear, link);
+        let faults = link.take_faults();
+        let request = core::mem::take(&mut self.pending);
+        self.output = self.tick.run_once(&frame, faults, request);
+        link.publish_output(&self.output);
+        let energy = link.energy();
+        let r = self.tick.record_mut();
+        r.compute_time = started.elapsed().as_secs_f64();
+        r.power = (energy - self.energy_at_tick) / crate::tick::CONTROL_PERIOD;
+        self.energy_at_tick = energy;
+        self.output
+    }
+}
+
+impl<C, I, W> ControlSide<C, I, W> {
+    /// The control tick.
+    pub fn tick(&self) -> &ControlTick {
+        &self.tick
+    }
+
+    /// The control tick, mutably.
+    pub fn tick_mut(&mut self) -> &mut ControlTick {
+        &mut self.tick
+    }
+
+    /// The last output of the control tick.
+    pub fn output(&self) -> &TickOutput {
+        &self.output
+    }
+
+    /// The last control tick's record.
+    pub fn record(&self) -> &TickRecord {
+        self.tick.record()
+    }
+
+    /// The last control tick's record, mutably (timing fields).
+    pub fn record_mut(&mut self) -> &mut TickRecord {
+        self.tick.record_mut()
+    }
+
+    /// The supervisor's state.
+    pub fn state(&self) -> SupervisorCode {
+        self.tick.supervisor().state()
+    }
+
+    /// Asks for `request` on the next control tick (an emergency stop always wins).
+    pub fn request(&mut self, request: Request) {
+        if self.pending != Request::EmergencyStop {
+            self.pending = request;
+        }
+    }
+
+    /// Applies an IPC command between ticks; a refused command changes nothing.
+    pub fn apply_command(&mut self, command: Command) -> Reply {
+        match command {
+            Command::EmergencyStop => {
+                self.request(Request::EmergencyStop);
+                Reply::Accepted
+            }
+            Command::Reset => match self.tick.check_reset() {
+                Ok(()) => {
+                    self.request(Request::Reset);
+                    Reply::Accepted
+                }
+                Err(ResetRefused::FaultPresent(bits)) => Reply::Refused(Refusal::fault_present(bits)),
+                Err(ResetRefused::NotFaulted(_)) => Reply::Refused(Refusal::new(RefusalReason::NotInFault)),
+            },
+            Command::SetSuppression(w_r) => match self.tick.set_w_r(w_r) {
+                Ok(()) => Reply::Accepted,
+                Err(_) => Reply::Refused(Refusal { reason: RefusalReason::OutOfRange, value: w_r, lower: 0.0, upper: 1.0 }),
+            },
+            Command::SetLaw(law) => {
+                let kind = match law {
+                    IpcLaw::None => LawKind::None,
+                    IpcLaw::Constant { fraction } => LawKind::Constant(fraction),
+                    IpcLaw::Mfac => LawKind::Mfac,
+                };
+                match self.tick.set_law(kind) {
+                    Ok(()) => Reply::Accepted,
+                    Err(_) => Reply::Refused(Refusal::new(RefusalReason::LawUnavailable)),
+                }
+            }
+        }
+    }
+}
+
+/// The force loop with the load cell and the drive: the 1 kHz side.
+#[derive(Debug)]
+pub struct ForceSide<C, L, A> {
+    force: ForceLoop,
+    clock: C,
+    load_cell: L,
+    actuator: A,
+    compute: f64,
+}
+
+impl<C: Clock, L: LoadCell, A: TendonActuator> ForceSide<C, L, A> {
+    /// The side of `force` driving `actuator` on `load_cell`'s tension.
+    pub fn new(force: ForceLoop, clock: C, load_cell: L, actuator: A) -> Self {
+        Self { force, clock, load_cell, actuator, compute: 0.0 }
+    }
+
+    /// One 1 kHz step on the tick's latest output from `link`; readings and faults back to it.
+    /// Allocation-free.
+    pub fn step(&mut self, link: &LoopLink) {
+        let started = Instant::now();
+        let output = link.output();
+        let now = self.clock.now();
+        self.force.step(now, &mut self.load_cell, &mut self.actuator, &output);
+        link.publish_readings(self.force.readings());
+        link.report_faults(self.force.take_faults());
+        self.compute = started.elapsed().as_secs_f64();
+    }
+
+    /// Compute time of the last step, s.
+    pub fn compute_time(&self) -> f64 {
+        self.compute
+    }
+
+    /// The force loop.
+    pub fn force_loop(&self) -> &ForceLoop {
+        &self.force
+    }
+}
+
+/// The control side on the simulator's devices.
+pub type SimControlSide = ControlSide<SimClock, SimImu, SimWrenchSensor>;
+/// The force side on the simulator's devices.
+pub type SimForceSide = ForceSide<SimClock, SimLoadCell, SimActuator>;
+
+/// The simulated plant: advances 1 ms and publishes its energy meter on `link`.
+pub fn step_plant(sim: &mut Simulator, link: &LoopLink) -> Result<(), ControllerError> {
+    sim.step().map_err(|e| ControllerError::Sim(e.to_string()))?;
+    link.publish_energy(sim.truth().actuator.supply_energy);
+    Ok(())
+}
+
+/// Both sides and the simulator, in lock-step.
+pub struct SimController {
+    sim: Simulator,
+    control: SimControlSide,
+    force: SimForceSide,
+    link: LoopLink,
+    steps: u64,
+    ticked: bool,
+}
+
+impl core::fmt::Debug for SimController {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("SimController").field("steps", &self.steps).field("control", &self.control).finish_non_exhaustive()
+    }
+}
+
+impl SimController {
+    /// Builds the simulator, the tick and the force loop of a validated `config` with `gpr`.
+    pub fn new(config: &Config, gpr: AnyModel) -> Result<Self, ControllerError> {
+        let sc = crate::sim_backend::sim_config(config).map_err(ControllerError::Sim)?;
+        let mut sim = Simulator::new(sc).map_err(|e| ControllerError::Sim(e.to_string()))?;
+        // Start-up: one base period with the drive idle, so every simulated device has
+        // published a sample (the load cell and the drive publish from the first step on).
+        sim.step().map_err(|e| ControllerError::Sim(e.to_string()))?;
+        let model = if config.subject.urdf == "sim" { sim.model().clone() } else { leg_model(config)? };
+        let tick = ControlTick::new(config, model, gpr)?;
+        let max_age = Duration::from_secs_f64(config.checks.max_age_ms / 1e3);
+        let force = ForceLoop::new(&config.force_loop, &config.limits, max_age).map_err(|e| ControllerError::ForceLoop(e.to_string()))?;
+        let d = sim.devices();
+        let f_min = config.limits.f_min;
+        let control = ControlSide::new(tick, d.clock.clone(), d.imus, d.wrench_front, d.wrench_rear, f_min);
+        let force = ForceSide::new(force, d.clock, d.load_cell, d.actuator);
+        let link = LoopLink::new(*control.output());
+        link.publish_energy(sim.truth().actuator.supply_energy);
+        Ok(Self { sim, control, force, link, steps: 0, ticked: false })
+    }
+
+    /// The simulator.
+    pub fn sim(&self) -> &Simulator {
+        &self.sim
+    }
+
+    /// The control side.
+    pub fn control(&self) -> &SimControlSide {
+        &self.control
+    }
+
+    /// The control side, mutably (requests, commands).
+    pub fn control_mut(&mut self) -> &mut SimControlSide {
+        &mut self.control
+    }
+
+    /// The control tick.
+    pub fn tick(&self) -> &ControlTick {
+        self.control.tick()
+    }
+
+    /// The control tick, mutably.
+    pub fn tick_mut(&mut self) -> &mut ControlTick {
+        self.control.tick_mut()
+    }
+
+    /// The last output of the control tick.
+    pub fn output(&self) -> &TickOutput {
+        self.control.output()
+    }
+
+    /// Asks for `request` on the next control tick (an emergency stop always wins).
+    pub fn request(&mut self, request: Request) {
+        self.control.request(request);
+    }
+
+    /// Applies an IPC command between ticks; a refused command changes nothing.
+    pub fn apply_command(&mut self, command: Command) -> Reply {
+        self.control.apply_command(command)
+    }
+
+    /// Compute time of the last force-loop step, s.
+    pub fn force_compute_time(&self) -> f64 {
+        self.force.compute_time()
+    }
+
+    /// Whether the last step ran a control tick (its record is [`Self::record`]).
+    pub fn ticked(&self) -> bool {
+        self.ticked
+    }
+
+    /// The last control tick's record.
+    pub fn record(&self) -> &TickRecord {
+        self.control.record()
+    }
+
+    /// The last control tick's record, mutably (timing fields).
+    pub fn record_mut(&mut self) -> &mut TickRecord {
+        self.control.record_mut()
+    }
+
+    /// The supervisor's state.
+    pub fn state(&self) -> SupervisorCode {
+        self.control.state()
+    }
+
+    /// Advances 1 ms: a force-loop step, a control tick every 10th step (it sees the readings
+    /// of the force step just before and its F_ref reaches the next force step, as on two
+    /// threads), a simulator step. Allocation-free after start-up (MFAC's Clarabel aside).
+    pub fn step_ms(&mut self) -> Result<(), ControllerError> {
+        self.ticked = self.steps.is_multiple_of(u64::from(FORCE_STEPS_PER_TICK));
+        self.force.step(&self.link);
+        if self.ticked {
+            self.control.run(&self.link);
+        }
+        step_plant(&mut self.sim, &self.link)?;
+        self.steps += 1;
+        Ok(())
+    }
+
+    /// Steps until the next control tick has run; returns its record.
+    pub fn run_tick(&mut self) -> Result<&TickRecord, ControllerError> {
+        loop {
+            self.step_ms()?;
+            if self.ticked {
+                // Finish the tick's period (the force loop's 10 steps) before handing it back,
+                // so the next call starts on a tick boundary.
+                for _ in 1..FORCE_STEPS_PER_TICK {
+                    self.step_ms()?;
+                }
+                return Ok(self.record());
+            }
+        }
+    }
+
+    /// The parts, for the two-thread executor: the control side, the force side, the
+    /// simulator and the link between them.
+    pub fn into_parts(self) -> (SimControlSide, SimForceSide, Simulator, LoopLink) {
+        (self.control, self.force, self.sim, self.link)
+    }
+}

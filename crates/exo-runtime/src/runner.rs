@@ -1,0 +1,625 @@
+//! Executors of a simulated session and its summary (issue 6, items 2, 6, 7):
+//!
+//! - **lock-step, as fast as possible** ([`Pace::Fast`]): one thread steps the simulator 1 ms at
+//!   a time, the force loop every step, the control tick every 10th ([`SimController`]);
+//!   deterministic, so a run can be replayed bit for bit;
+//! - **real-time pace** ([`Pace::Realtime`]): two threads, as on the device. The force-loop
+//!   thread runs [`ForceSide`](crate::controller::ForceSide) and advances the simulated plant on
+//!   absolute 1 ms deadlines of `CLOCK_MONOTONIC` (`clock_nanosleep(TIMER_ABSTIME)`); the control
+//!   thread runs [`ControlSide`](crate::controller::ControlSide) on 10 ms deadlines offset by half
+//!   a force period, so it always sees readings at most 0.5 ms old. They share only the
+//!   lock-free [`LoopLink`] (F_ref one way, readings and fault bits the other). Each thread takes
+//!   its SCHED_FIFO priority and CPU from `[realtime]` where permitted (else a warning and normal
+//!   scheduling), memory is locked once; wake-up latency and compute time are measured per
+//!   period into pre-allocated buffers, overruns counted and logged.
+//!
+//! Around the ticks ([`Session`]): the signal flag and IPC commands become requests between
+//! ticks, every tick's [`TickRecord`] goes to the log queue and the IPC publisher, supervisor
+//! transitions and faults become log events, and the run ends (orderly stop) at
+//! `run.stop_at_fatigue` or the duration. No equation of its own.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use crate::config::{Config, LawKind, Pace};
+use exo_hal::sim::Simulator;
+
+use crate::controller::{ControllerError, SimControlSide, SimController, SimForceSide, load_gpr, step_plant};
+use crate::link::LoopLink;
+use crate::ipc::{CommandLimits, ControllerIpc, LiveSettings, ServiceNames};
+use crate::log::{EventRecord, LogOptions, LogSummary, LogWriter, Logger};
+use crate::record::{SupervisorCode, TickRecord};
+use crate::supervisor::Request;
+
+/// Command-line overrides of a run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// MCAP path (overrides `logging.path`); `None`: the config's.
+    pub log_path: Option<PathBuf>,
+    /// Longest run, s (overrides `run.duration_s`).
+    pub duration_s: Option<f64>,
+    /// Pace (overrides `sim.pace`).
+    pub pace: Option<Pace>,
+    /// Write the loop-timing report here.
+    pub timing_report: Option<PathBuf>,
+    /// The configuration text, stored in the log.
+    pub config_text: String,
+    /// The embedded default model's text (used when the config names the default model path).
+    pub embedded_model: Option<&'static str>,
+    /// Disable logging whatever the config says.
+    pub no_log: bool,
+}
+
+/// Median, p99, p99.9 and max of a sample, s.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Percentiles {
+    /// Samples.
+    pub count: usize,
+    /// Median.
+    pub median: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Percentiles {
+    /// Of `samples` (sorted in place).
+    pub fn of(samples: &mut [f64]) -> Self {
+        if samples.is_empty() {
+            return Self::default();
+        }
+        samples.sort_by(f64::total_cmp);
+        let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
+        Self { count: samples.len(), median: at(0.5), p99: at(0.99), p999: at(0.999), max: samples[samples.len() - 1] }
+    }
+}
+
+impl fmt::Display for Percentiles {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "median {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us (n = {})",
+            self.median * 1e6,
+            self.p99 * 1e6,
+            self.p999 * 1e6,
+            self.max * 1e6,
+            self.count
+        )
+    }
+}
+
+/// What a session did.
+#[derive(Debug, Clone, Default)]
+pub struct Summary {
+    /// Subject and motion.
+    pub scenario: String,
+    /// The law at the end.
+    pub law: String,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Wall-clock time, s.
+    pub wall_time_s: f64,
+    /// When the estimated V reached the stop level, s.
+    pub time_to_fatigue_s: Option<f64>,
+    /// The stop level.
+    pub stop_fatigue: Option<f64>,
+    /// Estimated V at the end.
+    pub final_v: f64,
+    /// The simulated subject's true V at the end.
+    pub true_v: f64,
+    /// Mean assistance level p = tau_d / tau_kf while assisting (tau_kf > 1 N m).
+    pub mean_p: f64,
+    /// Mean force reference while assisting, N.
+    pub mean_force: f64,
+    /// Electrical energy drawn by the actuator, J.
+    pub energy_j: f64,
+    /// Mean electrical power, W.
+    pub mean_power_w: f64,
+    /// Control ticks.
+    pub ticks: u64,
+    /// Control-loop overruns (tick finished after its period).
+    pub overruns: u64,
+    /// Force-loop overruns (step finished after the next 1 ms deadline).
+    pub force_overruns: u64,
+    /// Control-tick compute time.
+    pub compute: Percentiles,
+    /// Force-loop compute time.
+    pub force_compute: Percentiles,
+    /// Control-tick wake-up latency (real-time pace only).
+    pub wake: Percentiles,
+    /// Force-loop wake-up latency (real-time pace only).
+    pub force_wake: Percentiles,
+    /// Mean MFAC iterations per tick that ran MFAC.
+    pub mean_solver_iterations: f64,
+    /// Most MFAC iterations in a tick.
+    pub max_solver_iterations: u32,
+    /// Supervisor state at the end.
+    pub final_state: String,
+    /// Latched faults at the end.
+    pub faults: u32,
+    /// Where the log went, with what it holds.
+    pub log: Option<(PathBuf, LogSummary)>,
+    /// Real-time permissions that were not granted, and similar.
+    pub warnings: Vec<String>,
+    /// The pace.
+    pub realtime: bool,
+}
+
+impl fmt::Display for Summary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "exo-controller: {} with {} ({} pace)", self.scenario, self.law, if self.realtime { "real-time" } else { "as-fast-as-possible" })?;
+        match (self.time_to_fatigue_s, self.stop_fatigue) {
+            (Some(t), Some(v)) => writeln!(f, "  time to V = {v}: {t:.2} s (estimated V; true V {:.3} at the end)", self.true_v)?,
+            (None, Some(v)) => writeln!(f, "  V stayed below {v}: V = {:.3} (true {:.3}) after {:.1} s", self.final_v, self.true_v, self.sim_time_s)?,
+            _ => writeln!(f, "  V = {:.3} (true {:.3}) after {:.1} s", self.final_v, self.true_v, self.sim_time_s)?,
+        }
+        writeln!(f, "  mean assistance p = {:.3}, mean force reference {:.1} N", self.mean_p, self.mean_force)?;
+        writeln!(f, "  actuator energy {:.1} J, mean power {:.2} W", self.energy_j, self.mean_power_w)?;
+        writeln!(
+            f,
+            "  loops: {} ticks, {} control overruns, {} force-loop overruns; {:.1} simulated s in {:.2} s wall",
+            self.ticks, self.overruns, self.force_overruns, self.sim_time_s, self.wall_time_s
+        )?;
+        writeln!(f, "  control tick compute: {}", self.compute)?;
+        writeln!(f, "  force loop compute:   {}", self.force_compute)?;
+        if self.realtime {
+            writeln!(f, "  control wake-up latency: {}", self.wake)?;
+            writeln!(f, "  force wake-up latency:   {}", self.force_wake)?;
+        }
+        writeln!(
+            f,
+            "  MFAC work per tick (active-set iterations + QP solves): mean {:.2}, max {}",
+            self.mean_solver_iterations, self.max_solver_iterations
+        )?;
+        writeln!(f, "  supervisor: {} (faults {:#x})", self.final_state, self.faults)?;
+        if let Some((path, log)) = &self.log {
+            writeln!(f, "  log: {} ({} ticks, {} events, {} dropped)", path.display(), log.ticks_written, log.events_written, log.dropped_records)?;
+        }
+        for w in &self.warnings {
+            writeln!(f, "  warning: {w}")?;
+        }
+        Ok(())
+    }
+}
+
+fn law_name(l: LawKind) -> String {
+    match l {
+        LawKind::None => "no assistance".into(),
+        LawKind::Constant(f) => format!("constant {:.0} %", f * 100.0),
+        LawKind::Mfac => "MFAC".into(),
+    }
+}
+
+/// Pushes to the log; in lock-step (not real-time) waits for room instead of dropping.
+fn log_push(logger: &Logger, record: &TickRecord, wait: bool) {
+    if wait {
+        while logger.queued() >= logger.capacity() && logger.is_writing() {
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+    }
+    logger.push(record);
+}
+
+fn log_event(logger: Option<&Logger>, event: &EventRecord, wait: bool) {
+    if let Some(l) = logger {
+        if wait {
+            while l.queued() >= l.capacity() && l.is_writing() {
+                std::thread::sleep(std::time::Duration::from_micros(200));
+            }
+        }
+        l.push_event(event);
+    }
+}
+
+/// The bookkeeping around the ticks, shared by both executors.
+struct Session<'a> {
+    config: &'a Config,
+    logger: Option<Logger>,
+    ipc: Option<ControllerIpc>,
+    realtime: bool,
+    duration: f64,
+    stop_v: Option<f64>,
+    time_to_v: Option<f64>,
+    stop_sent: bool,
+    stopped_at: Option<f64>,
+    p_sum: f64,
+    p_n: u64,
+    f_sum: f64,
+    f_n: u64,
+    it_sum: u64,
+    it_n: u64,
+    it_max: u32,
+    overruns: u64,
+    prev_state: SupervisorCode,
+    prev_faults: u32,
+    compute: Vec<f64>,
+    wake: Vec<f64>,
+    force_timing: Option<ForceTiming>,
+}
+
+impl Session<'_> {
+    /// Between ticks: the signal flag, IPC commands and the end of the duration become requests.
+    fn before_tick(&mut self, control: &mut SimControlSide, t: f64) {
+        if crate::realtime::signalled() {
+            control.request(Request::EmergencyStop);
+        }
+        if let Some(ipc) = self.ipc.as_mut() {
+            ipc.poll(|c| control.apply_command(c));
+        }
+        if !self.stop_sent && t >= self.duration {
+            control.request(Request::Stop);
+            self.stop_sent = true;
+        }
+    }
+
+    /// After a tick: timing fields, log, IPC, statistics, the end of the run. Returns whether
+    /// the session is over.
+    fn after_tick(&mut self, control: &mut SimControlSide, wake_latency: f64, overran: bool, force_overruns: u64) -> bool {
+        if overran {
+            self.overruns += 1;
+        }
+        let dropped = self.logger.as_ref().map_or(0, Logger::dropped_records);
+        let r = control.record_mut();
+        r.wake_latency = wake_latency;
+        r.overruns = self.overruns;
+        r.dropped_records = dropped;
+        r.force_overruns = force_overruns;
+        let r = *control.record();
+        if self.compute.len() < self.compute.capacity() {
+            self.compute.push(r.compute_time);
+        }
+        if self.realtime && self.wake.len() < self.wake.capacity() {
+            self.wake.push(wake_latency);
+        }
+        let wait = !self.realtime;
+        if let Some(l) = self.logger.as_ref() {
+            log_push(l, &r, wait);
+        }
+        let state = control.state();
+        if state != self.prev_state {
+            let ev = EventRecord::transition(r.tick, r.time_ns, self.prev_state, state, r.faults, control.tick().fault_culprit().unwrap_or(""));
+            log_event(self.logger.as_ref(), &ev, wait);
+            self.prev_state = state;
+        }
+        if r.faults != self.prev_faults {
+            let new = r.faults & !self.prev_faults;
+            if new != 0 {
+                let ev = EventRecord::fault(r.tick, r.time_ns, new, control.tick().fault_culprit().unwrap_or("detected by the tick"));
+                log_event(self.logger.as_ref(), &ev, wait);
+            }
+            self.prev_faults = r.faults;
+        }
+        if let Some(ipc) = self.ipc.as_mut() {
+            let s = LiveSettings {
+                w_r: control.tick().w_r(),
+                constant_fraction: control.tick().constant_fraction(),
+                commands_accepted: ipc.stats().accepted,
+                commands_refused: ipc.stats().refused,
+            };
+            ipc.publish(&r, &s);
+        }
+        if state == SupervisorCode::Assisting {
+            if r.tau_kf > 1.0 {
+                self.p_sum += r.tau_d / r.tau_kf;
+                self.p_n += 1;
+            }
+            self.f_sum += r.force_ref;
+            self.f_n += 1;
+        }
+        if r.law == crate::record::LawCode::Mfac as u8 && r.solver_status != 0 {
+            self.it_sum += u64::from(r.solver_iterations);
+            self.it_n += 1;
+            self.it_max = self.it_max.max(r.solver_iterations);
+        }
+        let t = r.time_ns as f64 * 1e-9;
+        if let Some(v) = self.stop_v
+            && self.time_to_v.is_none()
+            && r.fatigue >= v
+        {
+            self.time_to_v = Some(t);
+            if !self.stop_sent {
+                control.request(Request::Stop);
+                self.stop_sent = true;
+            }
+        }
+        let halted = state == SupervisorCode::Stopped || (state == SupervisorCode::Fault && !control.output().motor_enabled);
+        match (halted, self.stopped_at) {
+            (true, None) => self.stopped_at = Some(t),
+            (false, _) => self.stopped_at = None,
+            _ => {}
+        }
+        // A faulted device waits for a reset over IPC until the duration; otherwise the
+        // session ends 0.1 s after the device is safe, or 5 s after the duration at the latest.
+        let waiting_for_reset = self.config.ipc.enabled && state == SupervisorCode::Fault && !self.stop_sent;
+        (self.stopped_at.is_some_and(|s| t >= s + 0.1) && !waiting_for_reset) || t >= self.duration + 5.0
+    }
+}
+
+/// What the force-loop side measured.
+#[derive(Debug, Default)]
+struct ForceTiming {
+    compute: Vec<f64>,
+    wake: Vec<f64>,
+    overruns: u64,
+}
+
+/// Lock-step, as fast as possible, on this thread.
+fn run_lock_step(ctl: &mut SimController, session: &mut Session<'_>, timing: &mut ForceTiming) -> Result<(), ControllerError> {
+    let mut step: u64 = 0;
+    loop {
+        let is_tick = step.is_multiple_of(u64::from(crate::tick::FORCE_STEPS_PER_TICK));
+        if is_tick {
+            let t = ctl.sim().truth().time;
+            session.before_tick(ctl.control_mut(), t);
+        }
+        ctl.step_ms()?;
+        if is_tick {
+            if timing.compute.len() < timing.compute.capacity() {
+                timing.compute.push(ctl.force_compute_time());
+            }
+            if session.after_tick(ctl.control_mut(), 0.0, false, 0) {
+                return Ok(());
+            }
+        }
+        step += 1;
+    }
+}
+
+/// The force-loop thread: the force side and the plant on 1 ms deadlines from `t0`, until the
+/// control side asks it to quit. Returns the plant (for the summary) and its timing.
+fn force_thread(
+    mut force: SimForceSide,
+    mut sim: Simulator,
+    link: &LoopLink,
+    t0: u64,
+    mut timing: ForceTiming,
+    rt: &crate::config::RealtimeConfig,
+) -> (Simulator, ForceTiming, Vec<String>, Result<(), ControllerError>) {
+    let warnings = crate::realtime::apply(rt, rt.force_priority, rt.force_cpu, false);
+    let mut step: u64 = 0;
+    let result = loop {
+        if link.quit_requested() {
+            break Ok(());
+        }
+        let deadline = t0 + step * 1_000_000;
+        crate::realtime::sleep_until_ns(deadline);
+        let woke = crate::realtime::monotonic_ns();
+        force.step(link);
+        if let Err(e) = step_plant(&mut sim, link) {
+            // The control side sees the devices go quiet and faults; it then asks to quit.
+            break Err(e);
+        }
+        let done = crate::realtime::monotonic_ns();
+        if done > deadline + 1_000_000 {
+            timing.overruns += 1;
+            link.count_force_overrun();
+        }
+        if timing.wake.len() < timing.wake.capacity() {
+            timing.wake.push(woke.saturating_sub(deadline) as f64 * 1e-9);
+            timing.compute.push(force.compute_time());
+        }
+        step += 1;
+    };
+    (sim, timing, warnings, result)
+}
+
+/// Real-time pace on two threads: this one runs the control side, a scoped thread the force
+/// side and the plant.
+fn run_two_threads(
+    ctl: SimController,
+    session: &mut Session<'_>,
+    timing: ForceTiming,
+    warnings: &mut Vec<String>,
+) -> Result<(Simulator, LawKind, TickRecord), ControllerError> {
+    let (mut control, force, sim, link) = ctl.into_parts();
+    let rt = session.config.realtime;
+    // Memory locked once for the process, before either loop starts.
+    if rt.lock_memory
+        && let Err(e) = crate::realtime::lock_memory()
+    {
+        warnings.push(e);
+    }
+    // The first force deadline a little ahead, so both threads have started.
+    let t0 = crate::realtime::monotonic_ns() + 2_000_000;
+    std::thread::scope(|scope| {
+        let link = &link;
+        let rt_force = &rt;
+        let force_handle = std::thread::Builder::new()
+            .name("exo-force-1khz".into())
+            .spawn_scoped(scope, move || force_thread(force, sim, link, t0, timing, rt_force))
+            .map_err(|e| ControllerError::Sim(format!("cannot start the force-loop thread: {e}")))?;
+        warnings.extend(crate::realtime::apply(&rt, rt.control_priority, rt.control_cpu, false));
+        let period = u64::from(crate::tick::FORCE_STEPS_PER_TICK) * 1_000_000;
+        let mut k: u64 = 0;
+        loop {
+            // Half a force period after the force step of the same millisecond.
+            let deadline = t0 + k * period + 500_000;
+            crate::realtime::sleep_until_ns(deadline);
+            let woke = crate::realtime::monotonic_ns();
+            let t = control.record().time_ns as f64 * 1e-9 + crate::tick::CONTROL_PERIOD;
+            session.before_tick(&mut control, t);
+            control.run(link);
+            let done = crate::realtime::monotonic_ns();
+            let over = done > deadline + period;
+            let finished = session.after_tick(&mut control, woke.saturating_sub(deadline) as f64 * 1e-9, over, link.force_overruns());
+            if finished || force_handle.is_finished() {
+                break;
+            }
+            k += 1;
+        }
+        link.request_quit();
+        let (sim, t, w, result) =
+            force_handle.join().map_err(|_| ControllerError::Sim("the force-loop thread panicked".into()))?;
+        warnings.extend(w);
+        session.force_timing = Some(t);
+        result.map(|()| (sim, control.tick().law(), *control.record()))
+    })
+}
+
+/// Runs the simulated session of a validated `config`.
+pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerError> {
+    let started = Instant::now();
+    let gpr = load_gpr(config, options.embedded_model)?;
+    let ctl = SimController::new(config, gpr)?;
+    let pace = options.pace.unwrap_or_else(|| config.pace());
+    let realtime = pace == Pace::Realtime;
+    let duration = options.duration_s.unwrap_or(config.run.duration_s);
+    let mut warnings = Vec::new();
+    if let Err(e) = crate::realtime::install_signal_handlers() {
+        warnings.push(e);
+    }
+
+    let log_path = options.log_path.clone().unwrap_or_else(|| PathBuf::from(&config.logging.path));
+    let writer = if config.logging.enabled && !options.no_log {
+        let joint_names = ctl.sim().model().joint_names().map(str::to_owned).collect();
+        let mut meta = std::collections::BTreeMap::new();
+        meta.insert("device".to_owned(), config.device.name.clone());
+        meta.insert("backend".to_owned(), config.device.backend.clone());
+        meta.insert("pace".to_owned(), if realtime { "realtime (two threads)" } else { "fast (lock-step)" }.to_owned());
+        let lo = LogOptions {
+            queue_capacity: config.logging.queue_capacity as usize,
+            flush_interval: std::time::Duration::from_secs_f64(config.logging.flush_period_s),
+            joint_names,
+            config: Some(options.config_text.clone()),
+            session_metadata: meta,
+            ..LogOptions::default()
+        };
+        Some(LogWriter::create(&log_path, &lo)?)
+    } else {
+        None
+    };
+    let logger = writer.as_ref().map(|(l, _)| l.clone());
+    let ipc = if config.ipc.enabled {
+        let device = config.ipc.device.clone().unwrap_or_else(|| config.device.name.clone());
+        let m = &config.law.mfac;
+        let limits = CommandLimits::new(m.w_r_min, m.w_r_max, m.p_max)?;
+        crate::ipc::quiet_iceoryx2_logging();
+        Some(ControllerIpc::start(ServiceNames::new(&config.ipc.prefix, &device)?, limits)?)
+    } else {
+        None
+    };
+
+    // Sample buffers, allocated before the loops.
+    let expected_ticks = ((duration + 5.0) * 100.0) as usize + 16;
+    let force_samples = if realtime { expected_ticks * 10 } else { expected_ticks };
+    let timing = ForceTiming { compute: Vec::with_capacity(force_samples), wake: Vec::with_capacity(if realtime { force_samples } else { 0 }), overruns: 0 };
+    let mut session = Session {
+        config,
+        logger,
+        ipc,
+        realtime,
+        duration,
+        stop_v: config.run.stop_at_fatigue.filter(|&v| v < 1.0),
+        time_to_v: None,
+        stop_sent: false,
+        stopped_at: None,
+        p_sum: 0.0,
+        p_n: 0,
+        f_sum: 0.0,
+        f_n: 0,
+        it_sum: 0,
+        it_n: 0,
+        it_max: 0,
+        overruns: 0,
+        prev_state: SupervisorCode::Startup,
+        prev_faults: 0,
+        compute: Vec::with_capacity(expected_ticks),
+        wake: Vec::with_capacity(if realtime { expected_ticks } else { 0 }),
+        force_timing: None,
+    };
+    let (sim, law, last) = if realtime {
+        run_two_threads(ctl, &mut session, timing, &mut warnings)?
+    } else {
+        let mut ctl = ctl;
+        let mut timing = timing;
+        run_lock_step(&mut ctl, &mut session, &mut timing)?;
+        session.force_timing = Some(timing);
+        let law = ctl.tick().law();
+        let last = *ctl.record();
+        let (_, _, sim, _) = ctl.into_parts();
+        (sim, law, last)
+    };
+    let truth = *sim.truth();
+    let log = match writer {
+        Some((_, w)) => Some((log_path, w.finish()?)),
+        None => None,
+    };
+    if let Some(ipc) = session.ipc.take() {
+        ipc.shutdown();
+    }
+    let mut ft = session.force_timing.take().unwrap_or_default();
+    let sim_cfg = config.sim.as_ref();
+    let summary = Summary {
+        scenario: format!(
+            "simulated {} ({})",
+            sim_cfg.map_or("?", |s| s.subject.as_str()).to_uppercase(),
+            sim_cfg.and_then(|s| exo_hal::sim::MotionKind::parse(&s.motion)).map_or("?", |m| m.description())
+        ),
+        law: law_name(law),
+        sim_time_s: truth.time,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        time_to_fatigue_s: session.time_to_v,
+        stop_fatigue: session.stop_v,
+        final_v: last.fatigue,
+        true_v: truth.fatigue,
+        mean_p: if session.p_n > 0 { session.p_sum / session.p_n as f64 } else { 0.0 },
+        mean_force: if session.f_n > 0 { session.f_sum / session.f_n as f64 } else { 0.0 },
+        energy_j: truth.actuator.supply_energy,
+        mean_power_w: if truth.time > 0.0 { truth.actuator.supply_energy / truth.time } else { 0.0 },
+        ticks: last.tick + 1,
+        overruns: session.overruns,
+        force_overruns: ft.overruns,
+        compute: Percentiles::of(&mut session.compute),
+        force_compute: Percentiles::of(&mut ft.compute),
+        wake: Percentiles::of(&mut session.wake),
+        force_wake: Percentiles::of(&mut ft.wake),
+        mean_solver_iterations: if session.it_n > 0 { session.it_sum as f64 / session.it_n as f64 } else { 0.0 },
+        max_solver_iterations: session.it_max,
+        final_state: crate::log::channels::supervisor_name(last.supervisor).to_owned(),
+        faults: last.faults,
+        log,
+        warnings,
+        realtime,
+    };
+    if let Some(path) = &options.timing_report {
+        std::fs::write(path, timing_report(&summary)).map_err(|e| ControllerError::Replay(format!("cannot write {}: {e}", path.display())))?;
+    }
+    Ok(summary)
+}
+
+/// The loop-timing report (Markdown).
+pub fn timing_report(s: &Summary) -> String {
+    let row = |name: &str, p: &Percentiles| {
+        format!(
+            "| {name} | {} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
+            p.count,
+            p.median * 1e6,
+            p.p99 * 1e6,
+            p.p999 * 1e6,
+            p.max * 1e6
+        )
+    };
+    let mut out = String::new();
+    out.push_str(&format!(
+        "# Loop timing: {} with {}, {:.0} s simulated at {} pace ({:.0} s wall)\n\n",
+        s.scenario,
+        s.law,
+        s.sim_time_s,
+        if s.realtime { "real-time" } else { "as-fast-as-possible" },
+        s.wall_time_s
+    ));
+    out.push_str("| signal | samples | median us | p99 us | p99.9 us | max us |\n|---|---:|---:|---:|---:|---:|\n");
+    out.push_str(&row("control tick wake-up latency", &s.wake));
+    out.push_str(&row("control tick compute", &s.compute));
+    out.push_str(&row("force loop wake-up latency", &s.force_wake));
+    out.push_str(&row("force loop compute (incl. simulator step: no)", &s.force_compute));
+    out.push_str(&format!("\ncontrol overruns: {}, force-loop overruns: {}\n", s.overruns, s.force_overruns));
+    for w in &s.warnings {
+        out.push_str(&format!("\nwarning: {w}\n"));
+    }
+    out
+}

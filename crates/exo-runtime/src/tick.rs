@@ -1,0 +1,531 @@
+//! The 100 Hz control tick (Fig. 4 of the MFAC paper): IMUs -> joint angles and gravity (eq 1),
+//! shoe wrenches -> knee extension moment tau_kf (eqs 2-3), load cell -> device torque and knee
+//! internal torque tau_hat (eqs 4-6), GPR -> activation E and its std (eq 18), fatigue model ->
+//! V (eq 8), assistance law (none, constant, MFAC eqs 19-30) -> F_ref, through the safety
+//! supervisor ([`crate::supervisor`]), which enforces the force limits and the safe state.
+//!
+//! [`ControlTick::run_once`] is the pure algorithm (STYLE.md item 9): a [`SensorFrame`] in, a
+//! [`TickOutput`] and a filled [`TickRecord`] out; executors and the replay backend wrap it.
+//! After start-up (the IMU calibration, which averages the stance samples once) it allocates
+//! nothing, except inside Clarabel when the MFAC law solves a QP (documented in exo-mfac and
+//! counted by the allocation test); it never panics.
+
+use core::time::Duration;
+
+use exo_core::fatigue::{FatigueModel, FatigueMode, FatigueParams};
+use exo_core::imu::{EulerYpr, ImuJointEstimator, ImuLayout};
+use exo_core::kinematics::Wrench;
+use exo_core::knee::MomentArm;
+use exo_core::model::LegModel;
+use exo_core::pipeline::{KneeState, KneeTorquePipeline, PipelineConfig, PipelineInput};
+use exo_gpr::{AnyModel, FallbackPolicy};
+use exo_mfac::{
+    AssistanceInput, AssistanceLaw, AssistanceStatus, ConstantFraction, ForceLimits, Mfac, MfacSettings, MfacSettingsBuilder,
+    NoAssistance,
+};
+use nalgebra::Vector3;
+
+use crate::checks::{SensorChecks, SensorFrame};
+use crate::config::{Config, LawKind};
+use crate::record::{FatigueModeCode, LawCode, MAX_HORIZON, MAX_JOINTS, SupervisorCode, TickRecord, fault, sensor};
+use crate::supervisor::{Decision, Request, Supervisor, SupervisorSettings};
+
+/// The control period, s (the paper's 100 Hz).
+pub const CONTROL_PERIOD: f64 = 0.01;
+/// Force-loop steps per control tick (1 kHz / 100 Hz).
+pub const FORCE_STEPS_PER_TICK: u32 = 10;
+
+/// Why the tick could not be built.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TickError {
+    /// The leg model or the IMU layout.
+    #[error("IMU joint estimator: {0}")]
+    Imu(#[from] exo_core::imu::ImuError),
+    /// The knee pipeline.
+    #[error(transparent)]
+    Pipeline(#[from] exo_core::pipeline::PipelineError),
+    /// The fatigue parameters.
+    #[error("subject fatigue parameters: {0}")]
+    Fatigue(#[from] exo_core::fatigue::FatigueError),
+    /// The GPR model.
+    #[error("GPR model: {0}")]
+    Gpr(String),
+    /// MFAC or the force limits.
+    #[error("assistance law: {0}")]
+    Law(String),
+}
+
+/// What the tick hands to the force loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickOutput {
+    /// Force reference, N.
+    pub force_ref: f64,
+    /// Whether the motor may be driven.
+    pub motor_enabled: bool,
+    /// Set-point velocity feedforward for the force loop (the tendon path's rate, eq 5), m/s.
+    pub velocity_ff: f64,
+}
+
+/// Code of an [`AssistanceStatus`] in [`TickRecord::solver_status`] (0: no law ran).
+pub fn status_code(status: &AssistanceStatus) -> u8 {
+    match status {
+        AssistanceStatus::Nominal => 1,
+        AssistanceStatus::MaxIterations => 2,
+        AssistanceStatus::LowTorque => 3,
+        AssistanceStatus::Unreachable => 4,
+        AssistanceStatus::FatigueLimit => 5,
+        AssistanceStatus::NonPositiveInternalTorque => 6,
+        AssistanceStatus::ShortHistory { .. } => 7,
+        AssistanceStatus::InvalidInput { .. } => 8,
+        AssistanceStatus::QpInfeasible => 9,
+        AssistanceStatus::QpFailed => 10,
+        _ => 11,
+    }
+}
+
+/// The three laws, built at start-up; the active one is switched between ticks.
+struct Laws {
+    none: NoAssistance,
+    constant: ConstantFraction,
+    mfac: Mfac,
+    mfac_builder: MfacSettingsBuilder,
+    moment_arm: MomentArm,
+    limits: ForceLimits,
+    active: LawKind,
+}
+
+/// The control tick's state.
+pub struct ControlTick {
+    estimator: ImuJointEstimator,
+    pipeline: KneeTorquePipeline,
+    gpr: AnyModel,
+    gpr_std: bool,
+    fatigue: FatigueModel,
+    laws: Laws,
+    supervisor: Supervisor,
+    checks: SensorChecks,
+    nq: usize,
+    q: [f64; MAX_JOINTS],
+    history: [f64; MAX_HORIZON + 8],
+    history_cap: usize,
+    history_len: usize,
+    calibration: Vec<[EulerYpr; 4]>,
+    settle_ticks: u32,
+    calibrating_for: u32,
+    calibrated: bool,
+    last_flexion: Option<(f64, f64)>,
+    velocity_feedforward: bool,
+    last_detected: u32,
+    tick: u64,
+    record: TickRecord,
+}
+
+impl core::fmt::Debug for ControlTick {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ControlTick").field("tick", &self.tick).field("state", &self.supervisor.state()).finish_non_exhaustive()
+    }
+}
+
+fn mfac_builder(config: &Config, w_r: f64) -> MfacSettingsBuilder {
+    let m = &config.law.mfac;
+    let l = &config.limits;
+    MfacSettingsBuilder {
+        horizon: m.horizon as usize,
+        dt: CONTROL_PERIOD,
+        c_f: Some(config.subject.c_f),
+        r: config.subject.recovery_rate,
+        m_th: Some(config.subject.m_th),
+        v_m: m.v_m,
+        w_r,
+        w: m.w,
+        p_max: m.p_max,
+        f_min: l.f_min,
+        f_max: l.f_max,
+        df_max: l.df_max,
+        max_iterations: m.max_iterations,
+        ..MfacSettingsBuilder::default()
+    }
+}
+
+fn build_mfac(builder: &MfacSettingsBuilder, moment_arm: MomentArm) -> Result<Mfac, String> {
+    let settings: MfacSettings = builder.build().map_err(|e| e.to_string())?;
+    Mfac::with_moment_arm(settings, moment_arm).map_err(|e| e.to_string())
+}
+
+impl ControlTick {
+    /// Builds the tick for `model` (the subject's leg) and `gpr` (its activation model) with the
+    /// validated `config`. Allocates everything the tick needs.
+    pub fn new(config: &Config, model: LegModel, mut gpr: AnyModel) -> Result<Self, TickError> {
+        let moment_arm = MomentArm::default();
+        let estimator = ImuJointEstimator::new(&model, &ImuLayout::exo_muscle())?;
+        let pipeline_config = PipelineConfig { moment_arm, ..PipelineConfig::default() };
+        let nq = model.nq().min(MAX_JOINTS);
+        let pipeline = KneeTorquePipeline::new(model, &pipeline_config)?;
+        let policy = FallbackPolicy { box_margin: config.subject.gpr_box_margin, max_std: config.subject.gpr_max_std };
+        let set = match &mut gpr {
+            AnyModel::Exact(m) => m.set_fallback_policy(policy),
+            AnyModel::Sparse(m) => m.set_fallback_policy(policy),
+        };
+        set.map_err(|e| TickError::Gpr(format!("subject.gpr_max_std / gpr_box_margin: {e}")))?;
+        if gpr.as_model_mut().n_inputs() != 2 {
+            return Err(TickError::Gpr(format!(
+                "the model has {} inputs; the controller feeds 2 (knee internal torque N*m, knee flexion rad)",
+                gpr.as_model_mut().n_inputs()
+            )));
+        }
+        let s = &config.subject;
+        let fatigue = FatigueModel::new(FatigueParams::new(s.c_f, s.recovery_rate, s.m_th)?);
+        let l = &config.limits;
+        let limits = ForceLimits::new(l.f_min, l.f_max, l.df_max).map_err(|e| TickError::Law(format!("limits: {e}")))?;
+        let fraction = match config.law_kind() {
+            LawKind::Constant(f) => f,
+            _ => exo_mfac::PAPER_CONSTANT_FRACTION,
+        };
+        let builder = mfac_builder(config, config.law.mfac.w_r);
+        let mfac = build_mfac(&builder, moment_arm).map_err(TickError::Law)?;
+        let history_cap = mfac.settings().history_len().min(MAX_HORIZON + 8);
+        let laws = Laws {
+            none: NoAssistance::new(limits),
+            constant: ConstantFraction::new(limits, fraction, moment_arm).map_err(|e| TickError::Law(e.to_string()))?,
+            mfac,
+            mfac_builder: builder,
+            moment_arm,
+            limits,
+            active: config.law_kind(),
+        };
+        let settle_ticks = (config.calibration.settle_s / CONTROL_PERIOD).round() as u32;
+        let calibration_ticks = settle_ticks + (config.calibration.seconds / CONTROL_PERIOD).round().max(1.0) as u32;
+        let supervisor =
+            Supervisor::new(SupervisorSettings { f_min: l.f_min, f_max: l.f_max, df_max: l.df_max, calibration_ticks });
+        Ok(Self {
+            estimator,
+            pipeline,
+            gpr_std: config.subject.gpr_std == "exact",
+            gpr,
+            fatigue,
+            laws,
+            supervisor,
+            checks: SensorChecks::new(config.checks),
+            nq,
+            q: [0.0; MAX_JOINTS],
+            history: [0.0; MAX_HORIZON + 8],
+            history_cap,
+            history_len: 0,
+            calibration: Vec::with_capacity(calibration_ticks as usize + 1),
+            settle_ticks,
+            calibrating_for: 0,
+            calibrated: false,
+            last_flexion: None,
+            velocity_feedforward: config.force_loop.velocity_feedforward,
+            last_detected: 0,
+            tick: 0,
+            record: TickRecord::default(),
+        })
+    }
+
+    /// The record of the last tick.
+    pub fn record(&self) -> &TickRecord {
+        &self.record
+    }
+
+    /// The record of the last tick, for the executor to add timing.
+    pub fn record_mut(&mut self) -> &mut TickRecord {
+        &mut self.record
+    }
+
+    /// The supervisor.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+
+    /// Fault bits detected on the last tick (not latched).
+    pub fn last_detected(&self) -> u32 {
+        self.last_detected
+    }
+
+    /// The active law.
+    pub fn law(&self) -> LawKind {
+        self.laws.active
+    }
+
+    /// w_r in use.
+    pub fn w_r(&self) -> f64 {
+        self.laws.mfac_builder.w_r
+    }
+
+    /// The fraction of the constant law.
+    pub fn constant_fraction(&self) -> f64 {
+        self.laws.constant.fraction()
+    }
+
+    /// The sensor that raised the last fault, by index of [`sensor::NAMES`].
+    pub fn fault_culprit(&self) -> Option<&'static str> {
+        self.checks.last_culprit().map(|i| sensor::NAMES[i])
+    }
+
+    /// The force limits.
+    pub fn limits(&self) -> &ForceLimits {
+        &self.laws.limits
+    }
+
+    /// Switches the law between ticks (the next tick uses it). A fraction outside [0, 1] is
+    /// refused with the reason and nothing changes.
+    pub fn set_law(&mut self, law: LawKind) -> Result<(), String> {
+        if let LawKind::Constant(f) = law {
+            self.laws.constant =
+                ConstantFraction::new(self.laws.limits, f, self.laws.moment_arm).map_err(|e| format!("law.constant.fraction: {e}"))?;
+        }
+        if law == LawKind::Mfac && self.laws.active != LawKind::Mfac {
+            // Its plan and warm start belong to the ticks it ran.
+            self.laws.mfac.reset();
+        }
+        self.laws.active = law;
+        Ok(())
+    }
+
+    /// Sets w_r (eq 29) between ticks: MFAC is rebuilt with it (this allocates, once per
+    /// command, outside the tick). Refused with the reason, changing nothing, when out of range.
+    pub fn set_w_r(&mut self, w_r: f64) -> Result<(), String> {
+        let mut builder = self.laws.mfac_builder.clone();
+        builder.w_r = w_r;
+        let mfac = build_mfac(&builder, self.laws.moment_arm)?;
+        self.laws.mfac = mfac;
+        self.laws.mfac_builder = builder;
+        Ok(())
+    }
+
+    /// Whether a reset would be accepted now.
+    pub fn check_reset(&self) -> Result<(), crate::supervisor::ResetRefused> {
+        self.supervisor.check_reset(self.last_detected)
+    }
+
+    fn push_history(&mut self, tau_kf: f64) {
+        if self.history_len < self.history_cap {
+            self.history[self.history_len] = tau_kf;
+            self.history_len += 1;
+        } else if self.history_cap > 0 {
+            self.history.copy_within(1..self.history_cap, 0);
+            self.history[self.history_cap - 1] = tau_kf;
+        }
+    }
+
+    /// One 100 Hz tick on `frame`, with the fault bits the force loop reported since the last
+    /// tick and an outside `request`.
+    pub fn run_once(&mut self, frame: &SensorFrame, force_loop_faults: u32, request: Request) -> TickOutput {
+        let mut detected = self.checks.check(frame) | force_loop_faults;
+        let r = &mut self.record;
+        *r = TickRecord {
+            tick: self.tick,
+            time_ns: u64::try_from(frame.now.as_nanos()).unwrap_or(u64::MAX),
+            overruns: r.overruns,
+            dropped_records: r.dropped_records,
+            ..TickRecord::default()
+        };
+        r.n_joints = self.nq as u32;
+        r.force_loop_faults = force_loop_faults;
+        r.request = match request {
+            Request::None => 0,
+            Request::EmergencyStop => 1,
+            Request::Stop => 2,
+            Request::Reset => 3,
+        };
+        let mut readings = [EulerYpr::default(); 4];
+        for (k, imu) in frame.imus.iter().enumerate() {
+            readings[k] = imu.value;
+            r.imu_euler_deg[3 * k] = imu.value.yaw_deg;
+            r.imu_euler_deg[3 * k + 1] = imu.value.pitch_deg;
+            r.imu_euler_deg[3 * k + 2] = imu.value.roll_deg;
+            r.sensor_time_ns[sensor::IMU0 + k] = stamp(imu.timestamp);
+            r.sensor_status[sensor::IMU0 + k] = imu.status;
+        }
+        r.wrench_front = frame.wrench_front.value;
+        r.wrench_rear = frame.wrench_rear.value;
+        r.sensor_time_ns[sensor::WRENCH_FRONT] = stamp(frame.wrench_front.timestamp);
+        r.sensor_time_ns[sensor::WRENCH_REAR] = stamp(frame.wrench_rear.timestamp);
+        r.sensor_time_ns[sensor::LOAD_CELL] = stamp(frame.load_cell.timestamp);
+        r.sensor_status[sensor::WRENCH_FRONT] = frame.wrench_front.status;
+        r.sensor_status[sensor::WRENCH_REAR] = frame.wrench_rear.status;
+        r.sensor_status[sensor::LOAD_CELL] = frame.load_cell.status;
+        r.sensor_status[sensor::ACTUATOR] = frame.actuator.status;
+        r.force_measured = frame.load_cell.value;
+        r.motor_position = frame.actuator.value.position;
+        r.motor_velocity = frame.actuator.value.velocity;
+        r.motor_current = frame.actuator.value.current;
+        r.actuator_faults = u32::from(frame.actuator.value.faults.bits());
+
+        let f_prev = self.supervisor.last_force();
+        let mut law_force = self.laws.limits.f_min();
+        let mut knee_now: Option<KneeState> = None;
+        let sensors_ok = detected & (fault::STALE_SENSOR | fault::IMPLAUSIBLE_SENSOR | fault::SENSOR_LOST) == 0;
+        if self.calibrated && sensors_ok {
+            match self.sense(&readings, frame) {
+                Ok(knee) => {
+                    knee_now = Some(knee);
+                    let (bits, force) = self.assist(&knee, f_prev);
+                    detected |= bits;
+                    law_force = force;
+                }
+                Err(bits) => detected |= bits,
+            }
+        }
+        let decision = self.supervisor.step(detected, request, law_force);
+        self.after_decision(&decision, &readings, sensors_ok, &mut detected);
+        self.last_detected = detected;
+        let velocity_ff = self.feedforward(knee_now.as_ref());
+        let r = &mut self.record;
+        r.supervisor = decision.state as u8;
+        r.faults = decision.faults;
+        r.force_ref = if decision.motor_enabled { decision.force_ref } else { self.laws.limits.f_min() };
+        r.fatigue = self.fatigue.v();
+        r.fatigue_mode = match self.fatigue.mode() {
+            FatigueMode::Fatigue => FatigueModeCode::Fatigue as u8,
+            _ => FatigueModeCode::Recovery as u8,
+        };
+        r.law = match self.laws.active {
+            LawKind::None => LawCode::None,
+            LawKind::Constant(_) => LawCode::Constant,
+            LawKind::Mfac => LawCode::Mfac,
+        } as u8;
+        self.tick += 1;
+        TickOutput { force_ref: r.force_ref, motor_enabled: decision.motor_enabled, velocity_ff }
+    }
+
+    /// Eqs 1 and 3-6 on this tick's readings; Err: the fault bits.
+    fn sense(&mut self, readings: &[EulerYpr; 4], frame: &SensorFrame) -> Result<KneeState, u32> {
+        let gravity: Vector3<f64> =
+            self.estimator.estimate(readings, &mut self.q[..self.nq]).map_err(|_| fault::IMPLAUSIBLE_SENSOR)?;
+        let input = PipelineInput {
+            q: &self.q[..self.nq],
+            gravity_base: gravity,
+            wrench_front: Wrench::from_column_slice(&frame.wrench_front.value),
+            wrench_rear: Wrench::from_column_slice(&frame.wrench_rear.value),
+            cable_force: frame.load_cell.value,
+        };
+        let knee = self.pipeline.evaluate(&input).map_err(|_| fault::IMPLAUSIBLE_SENSOR)?;
+        let r = &mut self.record;
+        r.q[..self.nq].copy_from_slice(&self.q[..self.nq]);
+        r.gravity_base = [gravity.x, gravity.y, gravity.z];
+        r.knee_flexion = knee.flexion;
+        r.tau_kf = knee.tau_kf;
+        r.tau_d = knee.tau_d;
+        r.tau_hat = knee.tau_hat;
+        Ok(knee)
+    }
+
+    /// Eq 18 (GPR), eq 8 (fatigue) and the law; returns the fault bits and the law's force.
+    fn assist(&mut self, knee: &KneeState, f_prev: f64) -> (u32, f64) {
+        let mut bits = 0;
+        let x = [knee.tau_hat, knee.flexion];
+        let model = self.gpr.as_model_mut();
+        let estimate = if self.gpr_std { model.estimate(&x) } else { model.estimate_mean_only(&x) };
+        let e = match estimate {
+            Ok(est) => {
+                if est.outside_training_data() {
+                    bits |= fault::OUTSIDE_TRAINING_DATA;
+                }
+                let r = &mut self.record;
+                r.activation = est.activation;
+                r.activation_mean = est.mean;
+                r.activation_std = est.std.unwrap_or(f64::NAN);
+                est.activation
+            }
+            Err(_) => return (fault::IMPLAUSIBLE_SENSOR, self.laws.limits.f_min()),
+        };
+        if self.fatigue.step(e, CONTROL_PERIOD).is_err() {
+            bits |= fault::IMPLAUSIBLE_SENSOR;
+        }
+        self.push_history(knee.tau_kf);
+        let input = AssistanceInput {
+            v: self.fatigue.v(),
+            e,
+            tau_hat: knee.tau_hat,
+            tau_history: &self.history[..self.history_len],
+            theta_rad: knee.flexion,
+            f_prev,
+        };
+        let started = std::time::Instant::now();
+        let (force, status) = match self.laws.active {
+            LawKind::None => {
+                let o = self.laws.none.step(&input);
+                (o.f_ref, o.status)
+            }
+            LawKind::Constant(_) => {
+                let o = self.laws.constant.step(&input);
+                (o.f_ref, o.status)
+            }
+            LawKind::Mfac => {
+                let o = self.laws.mfac.solve(&input);
+                let r = &mut self.record;
+                // The work of this tick: Clarabel QP solves, usually none, plus active-set steps.
+                r.solver_iterations = o.iterations.saturating_add(o.active_set_iterations);
+                r.solver_path = crate::record::SolverPathCode::from(o.path) as u8;
+                r.solver_cost = o.cost.unwrap_or(f64::NAN);
+                let m = &self.laws.mfac;
+                let n = m.p().len().min(MAX_HORIZON);
+                r.horizon = n as u32;
+                r.plan_p[..n].copy_from_slice(&m.p()[..n]);
+                let nf = m.forces().len().min(MAX_HORIZON);
+                r.plan_force[..nf].copy_from_slice(&m.forces()[..nf]);
+                let nv = m.v_pred().len().min(MAX_HORIZON);
+                r.plan_fatigue[..nv].copy_from_slice(&m.v_pred()[..nv]);
+                (o.f_ref, o.status)
+            }
+        };
+        let r = &mut self.record;
+        r.solver_time = started.elapsed().as_secs_f64();
+        r.solver_status = status_code(&status);
+        if matches!(status, AssistanceStatus::QpInfeasible | AssistanceStatus::QpFailed | AssistanceStatus::InvalidInput { .. }) {
+            bits |= fault::SOLVER;
+        }
+        (bits, force)
+    }
+
+    /// Calibration bookkeeping after the supervisor decided.
+    fn after_decision(&mut self, decision: &Decision, readings: &[EulerYpr; 4], sensors_ok: bool, detected: &mut u32) {
+        if decision.calibrating {
+            if self.calibrating_for == 0 {
+                // A fresh calibration (start-up or after a reset): start over.
+                self.calibration.clear();
+                self.calibrated = false;
+                self.history_len = 0;
+                self.laws.mfac.reset();
+                self.checks.reset();
+            }
+            if self.calibrating_for >= self.settle_ticks && sensors_ok && self.calibration.len() < self.calibration.capacity() {
+                self.calibration.push(*readings);
+            }
+            self.calibrating_for += 1;
+            if decision.state == SupervisorCode::Assisting {
+                self.calibrated = self.estimator.calibrate_average(&self.calibration).is_ok();
+                if !self.calibrated {
+                    *detected |= fault::IMPLAUSIBLE_SENSOR;
+                }
+            }
+        } else {
+            self.calibrating_for = 0;
+        }
+    }
+
+    /// The force loop's set-point velocity from the knee's flexion rate (smoothed over 30 ms):
+    /// `-L_a(theta) dtheta/dt` (eq 5).
+    fn feedforward(&mut self, knee: Option<&KneeState>) -> f64 {
+        let Some(knee) = knee.filter(|_| self.velocity_feedforward) else {
+            self.last_flexion = None;
+            return 0.0;
+        };
+        let rate = match self.last_flexion {
+            Some((previous, smoothed)) => {
+                let alpha = CONTROL_PERIOD / (CONTROL_PERIOD + 0.03);
+                smoothed + alpha * ((knee.flexion - previous) / CONTROL_PERIOD - smoothed)
+            }
+            None => 0.0,
+        };
+        self.last_flexion = Some((knee.flexion, rate));
+        -knee.moment_arm * rate
+    }
+}
+
+fn stamp(d: Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
+}

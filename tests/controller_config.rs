@@ -1,0 +1,86 @@
+//! Bad configurations are errors that name the key and the allowed range (issue 6, item 1);
+//! the bundled default and the commented example are valid.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod controller_support;
+
+use controller_support::{config_text, parse, repo};
+use exo_runtime::config::{Config, LawKind};
+
+fn error(text: &str) -> String {
+    parse(text).err().map(|e| e.to_string()).unwrap_or_else(|| panic!("accepted:\n{text}"))
+}
+
+#[test]
+fn bundled_default_and_example_are_valid() {
+    let d = Config::bundled_default().unwrap();
+    assert_eq!(d.law_kind(), LawKind::Mfac);
+    assert_eq!(d.sim.as_ref().unwrap().subject, "s1");
+    assert_eq!(d.law.mfac.w_r, 0.95);
+    let example = Config::load(repo().join("config/example.toml")).unwrap();
+    assert_eq!(example.checks.max_age_ms, 20.0);
+    assert_eq!(example.resolve(&example.subject.gpr_model), repo().join("config/../models/s1-default.gpr.json"));
+}
+
+#[test]
+fn an_unknown_key_is_named() {
+    let e = error(&config_text(&[("w_r = 0.95", "w_r = 0.95\nw_rr = 0.4")], ""));
+    assert!(e.contains("unknown field `w_rr`"), "{e}");
+    let e = error(&config_text(&[], "[bogus]\nx = 1\n"));
+    assert!(e.contains("unknown field `bogus`"), "{e}");
+}
+
+#[test]
+fn a_missing_key_is_named() {
+    let e = error(&config_text(&[("f_max = 180.0\n", "")], ""));
+    assert!(e.contains("missing field `f_max`"), "{e}");
+    let e = error(&config_text(&[("c_f = 9.4\n", "")], ""));
+    assert!(e.contains("missing field `c_f`"), "{e}");
+    let e = error(&config_text(&[("kind = \"mfac\"", "kind = \"constant\"")], ""));
+    assert!(e.contains("law.constant.fraction"), "{e}");
+}
+
+#[test]
+fn an_out_of_range_value_names_the_key_and_the_range() {
+    let e = error(&config_text(&[("w_r = 0.95", "w_r = 1.5")], ""));
+    assert_eq!(e, "config: law.mfac.w_r = 1.5 is outside [0, 1]");
+    let e = error(&config_text(&[("df_max = 10.0", "df_max = -1.0")], ""));
+    assert_eq!(e, "config: limits.df_max = -1 is outside (0, 500]");
+    let e = error(&config_text(&[("f_max = 180.0", "f_max = 4.0")], ""));
+    assert_eq!(e, "config: limits.f_max = 4 is outside (limits.f_min = 5, 500]");
+    let e = error(&config_text(&[("kind = \"mfac\"", "kind = \"constant\"")], "[law.constant]\nfraction = 2.0\n"));
+    assert_eq!(e, "config: law.constant.fraction = 2 is outside [0, 1]");
+    let e = error(&config_text(&[], "[realtime]\ncontrol_priority = 120\n"));
+    assert_eq!(e, "config: realtime.control_priority = 120 is outside [1, 99]");
+    let e = error(&config_text(&[], "[[sim.faults]]\ntarget = \"load_cell\"\nkind = \"nan\"\nstart_s = -1.0\n"));
+    assert_eq!(e, "config: sim.faults[0].start_s = -1 is outside [0, 86400]");
+}
+
+#[test]
+fn bad_choices_say_what_is_allowed() {
+    let e = error(&config_text(&[("backend = \"sim\"", "backend = \"can\"")], ""));
+    assert!(e.contains("device.backend = \"can\" is not available yet"), "{e}");
+    let e = error(&config_text(&[("kind = \"mfac\"", "kind = \"pid\"")], ""));
+    assert_eq!(e, "config: law.kind = \"pid\" is not allowed: one of \"none\", \"constant\", \"mfac\"");
+    let e = error(&config_text(&[], "[[sim.faults]]\ntarget = \"knee\"\nkind = \"nan\"\nstart_s = 1.0\n"));
+    assert!(e.starts_with("config: sim.faults[0].target = \"knee\" is not allowed: one of imu.thigh"), "{e}");
+    let e = error(&config_text(&[("motion = \"static_squat\"", "motion = \"dance\"")], ""));
+    assert!(e.contains("sim.motion = \"dance\""), "{e}");
+    let e = error("not toml [");
+    assert!(e.starts_with("config: TOML parse error"), "{e}");
+}
+
+#[test]
+fn the_binary_checks_a_config_and_refuses_a_bad_one() {
+    let bin = env!("CARGO_BIN_EXE_exo-controller");
+    let ok = std::process::Command::new(bin).args(["--check-config"]).output().unwrap();
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("config OK"));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, config_text(&[("w_r = 0.95", "w_r = 1.5")], "")).unwrap();
+    let bad = std::process::Command::new(bin).arg("--config").arg(&path).arg("--check-config").output().unwrap();
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("law.mfac.w_r = 1.5 is outside [0, 1]"), "{err}");
+}

@@ -1,0 +1,133 @@
+//! The iceoryx2 round trip with the real device binary (issue 6, "How it is checked"): an
+//! `exo-controller` runs the simulated S1 at real-time pace on its two threads with IPC on;
+//! `exo monitor --once` (another process) receives its state; `exo cmd set-wr` changes w_r and
+//! the next sample shows it; an out-of-range w_r is refused with the reason and changes
+//! nothing; `exo cmd estop` stops the device at once and the controller ends its session, with
+//! the stop in its log.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod controller_support;
+
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use controller_support::{config_text, repo};
+use exo_runtime::log::TickReader;
+use exo_runtime::record::{SupervisorCode, fault};
+
+const PREFIX: &str = "exo-ctl-test";
+
+fn exo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_exo")).args(args).output().expect("the exo binary runs")
+}
+
+fn text(out: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+}
+
+fn monitor_once(device: &str) -> Output {
+    exo(&["monitor", "--once", "--prefix", PREFIX, "--device", device, "--timeout", "2"])
+}
+
+fn cmd(device: &str, args: &[&str]) -> (Option<i32>, String) {
+    let mut all = vec!["cmd", "--prefix", PREFIX, "--device", device];
+    all.extend_from_slice(args);
+    let out = exo(&all);
+    (out.status.code(), text(&out).trim().to_owned())
+}
+
+/// Kills the controller if the test fails half-way.
+struct Running(Option<Child>);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+#[test]
+fn a_monitor_receives_the_controllers_state_and_commands_change_w_r_or_are_refused() {
+    if !exo_runtime::ipc::shared_memory_available() {
+        println!("skipped: /dev/shm is not available, iceoryx2 needs POSIX shared memory");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let device = format!("ctl-{}", std::process::id());
+    let model = repo().join("models/s1-default.gpr.json");
+    let toml = config_text(
+        &[
+            ("gpr_model = \"../models/s1-default.gpr.json\"", &format!("gpr_model = {:?}", model.display().to_string())),
+            ("pace = \"fast\"", "pace = \"realtime\""),
+            ("duration_s = 300.0", "duration_s = 60.0"),
+        ],
+        &format!("[ipc]\nenabled = true\ndevice = \"{device}\"\nprefix = \"{PREFIX}\"\n"),
+    );
+    let config = dir.path().join("device.toml");
+    std::fs::write(&config, toml).unwrap();
+    let log = dir.path().join("session.mcap");
+    let child = Command::new(env!("CARGO_BIN_EXE_exo-controller"))
+        .arg("--config")
+        .arg(&config)
+        .arg("--log")
+        .arg(&log)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut running = Running(Some(child));
+
+    // The controller loads its GPR model, then publishes every tick.
+    let started = Instant::now();
+    let view = loop {
+        let out = monitor_once(&device);
+        if out.status.code() == Some(0) {
+            break text(&out);
+        }
+        assert!(started.elapsed() < Duration::from_secs(60), "no state from the controller: {}", text(&out));
+        if let Some(status) = running.0.as_mut().unwrap().try_wait().unwrap() {
+            panic!("the controller ended early ({status}): {:?}", running.0.take().unwrap().wait_with_output());
+        }
+    };
+    println!("exo monitor --once:\n{view}");
+    assert!(view.starts_with(&format!("{PREFIX}/{device}/state  tick ")), "{view}");
+    assert!(view.contains("law         mfac  w_r 0.950"), "{view}");
+
+    let (code, out) = cmd(&device, &["set-wr", "0.6"]);
+    assert_eq!((code, out.as_str()), (Some(0), "set w_r = 0.6: accepted"));
+    let view = text(&monitor_once(&device));
+    assert!(view.contains("w_r 0.600  commands accepted 1 refused 0"), "{view}");
+
+    let (code, out) = cmd(&device, &["set-wr", "1.5"]);
+    assert_eq!(code, Some(1), "{out}");
+    assert_eq!(out, "set w_r = 1.5: refused: value outside the allowed range: got 1.5, allowed [0, 1]");
+    let view = text(&monitor_once(&device));
+    assert!(view.contains("w_r 0.600  commands accepted 1 refused 1"), "refused, nothing changed: {view}");
+
+    // Once the start-up calibration is over and the device assists, the emergency stop:
+    // honoured on the next tick; the session then ends by itself.
+    let started = Instant::now();
+    while !text(&monitor_once(&device)).contains("supervisor  assisting") {
+        assert!(started.elapsed() < Duration::from_secs(30), "the device never assisted");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let (code, out) = cmd(&device, &["estop"]);
+    assert_eq!((code, out.as_str()), (Some(0), "emergency stop: accepted"));
+    let child = running.0.take().unwrap();
+    let output = child.wait_with_output().unwrap();
+    let summary = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{summary}{}", String::from_utf8_lossy(&output.stderr));
+    assert!(summary.contains("(real-time pace)") && summary.contains("supervisor: stopped"), "{summary}");
+
+    let ticks: Vec<_> = TickReader::open(&log).unwrap().map(Result::unwrap).collect();
+    let first_stop = ticks.iter().position(|r| r.faults & fault::EMERGENCY_STOP != 0).expect("the stop is logged");
+    let r = ticks[first_stop];
+    assert_eq!(r.supervisor, SupervisorCode::Stopped as u8, "stopped on the tick that took the command");
+    assert!(ticks[..first_stop].iter().any(|r| r.supervisor == SupervisorCode::Assisting as u8), "it was assisting");
+    for w in ticks.windows(2) {
+        assert!((w[1].force_ref - w[0].force_ref).abs() <= 10.0 + 1e-9, "rate limit at tick {}", w[1].tick);
+        assert!((5.0..=180.0).contains(&w[1].force_ref));
+    }
+}

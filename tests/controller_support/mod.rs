@@ -1,0 +1,79 @@
+//! Shared fixtures of the controller end-to-end tests: configurations built from the bundled
+//! default with a few keys changed, and a lock-step run that collects every tick's record.
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::path::{Path, PathBuf};
+
+use exo_runtime::config::Config;
+use exo_runtime::controller::{SimController, load_gpr};
+use exo_runtime::record::TickRecord;
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The bundled default's text.
+pub fn default_text() -> String {
+    std::fs::read_to_string(repo().join("config/default.toml")).unwrap()
+}
+
+/// The default with `replace` applied (pairs of exact line -> new text) and `append`ed TOML.
+pub fn config_text(replace: &[(&str, &str)], append: &str) -> String {
+    let mut text = default_text();
+    for (from, to) in replace {
+        assert!(text.contains(from), "default.toml has no line {from:?}");
+        text = text.replacen(from, to, 1);
+    }
+    text.push('\n');
+    text.push_str(append);
+    text
+}
+
+/// Parses `text` as a config file of `config/` (so the bundled model path resolves).
+pub fn parse(text: &str) -> Result<Config, exo_runtime::config::ConfigError> {
+    Config::from_toml_str(text, &repo().join("config"))
+}
+
+/// A controller for `text`, logging off.
+pub fn controller(text: &str) -> SimController {
+    let config = parse(text).unwrap();
+    let gpr = load_gpr(&config, None).unwrap();
+    SimController::new(&config, gpr).unwrap()
+}
+
+/// Runs `ticks` control ticks, returning every record.
+pub fn run_ticks(ctl: &mut SimController, ticks: usize) -> Vec<TickRecord> {
+    (0..ticks).map(|_| *ctl.run_tick().unwrap()).collect()
+}
+
+/// One tick's record and whether the supervisor let the motor be driven.
+#[derive(Debug, Clone, Copy)]
+pub struct Tick {
+    pub r: TickRecord,
+    pub motor: bool,
+}
+
+/// Runs until simulated time `t` (s).
+pub fn run_until(ctl: &mut SimController, t: f64) -> Vec<Tick> {
+    let mut out = Vec::new();
+    while ctl.sim().truth().time + 1e-9 < t {
+        let r = *ctl.run_tick().unwrap();
+        out.push(Tick { r, motor: ctl.output().motor_enabled });
+    }
+    out
+}
+
+/// The time of a record, s.
+pub fn t(r: &TickRecord) -> f64 {
+    r.time_ns as f64 * 1e-9
+}
+
+/// A law section.
+pub fn law(kind: &str) -> Vec<(&'static str, String)> {
+    vec![("kind = \"mfac\"", format!("kind = \"{kind}\""))]
+}
+
+pub fn path_str(p: &Path) -> String {
+    p.display().to_string()
+}
