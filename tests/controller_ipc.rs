@@ -11,7 +11,7 @@ mod controller_support;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use controller_support::{config_text, repo};
+use controller_support::realtime_ipc_config;
 use exo_runtime::log::TickReader;
 use exo_runtime::record::{SupervisorCode, fault};
 
@@ -56,17 +56,7 @@ fn a_monitor_receives_the_controllers_state_and_commands_change_w_r_or_are_refus
     }
     let dir = tempfile::tempdir().unwrap();
     let device = format!("ctl-{}", std::process::id());
-    let model = repo().join("models/s1-default.gpr.json");
-    let toml = config_text(
-        &[
-            ("gpr_model = \"../models/s1-default.gpr.json\"", &format!("gpr_model = {:?}", model.display().to_string())),
-            ("pace = \"fast\"", "pace = \"realtime\""),
-            ("duration_s = 300.0", "duration_s = 60.0"),
-        ],
-        &format!("[ipc]\nenabled = true\ndevice = \"{device}\"\nprefix = \"{PREFIX}\"\n"),
-    );
-    let config = dir.path().join("device.toml");
-    std::fs::write(&config, toml).unwrap();
+    let config = realtime_ipc_config(dir.path(), PREFIX, &device, &[("duration_s = 300.0", "duration_s = 60.0")]);
     let log = dir.path().join("session.mcap");
     let child = Command::new(env!("CARGO_BIN_EXE_exo-controller"))
         .arg("--config")

@@ -77,3 +77,16 @@ pub fn law(kind: &str) -> Vec<(&'static str, String)> {
 pub fn path_str(p: &Path) -> String {
     p.display().to_string()
 }
+
+/// Writes into `dir` a config of the bundled default at real-time pace with IPC on under
+/// `prefix`/`device` (the model path made absolute), `replace` applied too; returns its path.
+pub fn realtime_ipc_config(dir: &Path, prefix: &str, device: &str, replace: &[(&str, &str)]) -> PathBuf {
+    let model = repo().join("models/s1-default.gpr.json");
+    let model_line = format!("gpr_model = {:?}", model.display().to_string());
+    let mut pairs = vec![("gpr_model = \"../models/s1-default.gpr.json\"", model_line.as_str()), ("pace = \"fast\"", "pace = \"realtime\"")];
+    pairs.extend_from_slice(replace);
+    let toml = config_text(&pairs, &format!("[ipc]\nenabled = true\ndevice = \"{device}\"\nprefix = \"{prefix}\"\n"));
+    let path = dir.join("device.toml");
+    std::fs::write(&path, toml).unwrap();
+    path
+}

@@ -103,6 +103,21 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     }
 }
 
+/// The period to run after period `k` of a loop whose period `j` is due at
+/// `start_ns + j * period_ns`, when it finishes at `now_ns`: `k + 1` while that deadline is less
+/// than a whole period behind, else the first deadline still ahead, so a stalled loop skips the
+/// periods it missed instead of running them back to back on the same readings. Returns the
+/// period and how many were skipped (counted as overruns).
+pub fn next_period(k: u64, start_ns: u64, period_ns: u64, now_ns: u64) -> (u64, u64) {
+    let next = k + 1;
+    let due = start_ns.saturating_add(next.saturating_mul(period_ns));
+    if now_ns < due.saturating_add(period_ns) {
+        return (next, 0);
+    }
+    let ahead = (now_ns - start_ns) / period_ns + 1;
+    (ahead, ahead - next)
+}
+
 /// Applies the `[realtime]` settings to the calling thread (memory lock once per process);
 /// returns the warnings for what was not permitted (the loop then runs with normal scheduling).
 pub fn apply(config: &crate::config::RealtimeConfig, priority: u32, cpu: Option<u32>, lock: bool) -> Vec<String> {
@@ -124,4 +139,18 @@ pub fn apply(config: &crate::config::RealtimeConfig, priority: u32, cpu: Option<
         warnings.push(e);
     }
     warnings
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_period;
+
+    #[test]
+    fn a_late_period_runs_at_once_and_a_missed_one_is_skipped() {
+        // Period 10, start 100: period 1 is due at 110.
+        assert_eq!(next_period(0, 100, 10, 105), (1, 0), "on time");
+        assert_eq!(next_period(0, 100, 10, 119), (1, 0), "late by less than a period: run it now");
+        assert_eq!(next_period(0, 100, 10, 120), (3, 2), "periods 1 and 2 missed: next is 3, due at 130");
+        assert_eq!(next_period(4, 100, 10, 171), (8, 3));
+    }
 }

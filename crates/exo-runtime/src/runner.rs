@@ -258,10 +258,8 @@ impl Session<'_> {
 
     /// After a tick: timing fields, log, IPC, statistics, the end of the run. Returns whether
     /// the session is over.
-    fn after_tick(&mut self, control: &mut SimControlSide, wake_latency: f64, overran: bool, force_overruns: u64) -> bool {
-        if overran {
-            self.overruns += 1;
-        }
+    fn after_tick(&mut self, control: &mut SimControlSide, wake_latency: f64, overruns: u64, force_overruns: u64) -> bool {
+        self.overruns += overruns;
         let dropped = self.logger.as_ref().map_or(0, Logger::dropped_records);
         let r = control.record_mut();
         r.wake_latency = wake_latency;
@@ -361,7 +359,7 @@ fn run_lock_step(ctl: &mut SimController, session: &mut Session<'_>, timing: &mu
             if timing.compute.len() < timing.compute.capacity() {
                 timing.compute.push(ctl.force_compute_time());
             }
-            if session.after_tick(ctl.control_mut(), 0.0, false, 0) {
+            if session.after_tick(ctl.control_mut(), 0.0, 0, 0) {
                 return Ok(());
             }
         }
@@ -394,15 +392,26 @@ fn force_thread(
             break Err(e);
         }
         let done = crate::realtime::monotonic_ns();
-        if done > deadline + 1_000_000 {
-            timing.overruns += 1;
-            link.count_force_overrun();
-        }
         if timing.wake.len() < timing.wake.capacity() {
             timing.wake.push(woke.saturating_sub(deadline) as f64 * 1e-9);
             timing.compute.push(force.compute_time());
         }
-        step += 1;
+        let (next, skipped) = crate::realtime::next_period(step, t0, 1_000_000, done);
+        let overran = u64::from(done > deadline + 1_000_000);
+        for _ in 0..overran.max(skipped) {
+            timing.overruns += 1;
+            link.count_force_overrun();
+        }
+        // Periods missed while the thread was not running: the simulated device (the force loop
+        // and the plant it is part of) catches up in lock-step, as the physical world would not
+        // have waited, so its clock and readings stay current for the control thread.
+        for _ in 0..skipped {
+            force.step(link);
+            if let Err(e) = step_plant(&mut sim, link) {
+                return (sim, timing, warnings, Err(e));
+            }
+        }
+        step = next;
     };
     (sim, timing, warnings, result)
 }
@@ -444,12 +453,16 @@ fn run_two_threads(
             session.before_tick(&mut control, t);
             control.run(link);
             let done = crate::realtime::monotonic_ns();
-            let over = done > deadline + period;
-            let finished = session.after_tick(&mut control, woke.saturating_sub(deadline) as f64 * 1e-9, over, link.force_overruns());
+            // A tick that ended after its period, or periods missed altogether (skipped, not
+            // run back to back on the same readings): overruns.
+            let (next, skipped) = crate::realtime::next_period(k, t0 + 500_000, period, done);
+            let overran = u64::from(done > deadline + period);
+            let wake = woke.saturating_sub(deadline) as f64 * 1e-9;
+            let finished = session.after_tick(&mut control, wake, overran.max(skipped), link.force_overruns());
             if finished || force_handle.is_finished() {
                 break;
             }
-            k += 1;
+            k = next;
         }
         link.request_quit();
         let (sim, t, w, result) =
@@ -616,7 +629,7 @@ pub fn timing_report(s: &Summary) -> String {
     out.push_str(&row("control tick wake-up latency", &s.wake));
     out.push_str(&row("control tick compute", &s.compute));
     out.push_str(&row("force loop wake-up latency", &s.force_wake));
-    out.push_str(&row("force loop compute (incl. simulator step: no)", &s.force_compute));
+    out.push_str(&row("force loop compute (the force step; the simulator step not included)", &s.force_compute));
     out.push_str(&format!("\ncontrol overruns: {}, force-loop overruns: {}\n", s.overruns, s.force_overruns));
     for w in &s.warnings {
         out.push_str(&format!("\nwarning: {w}\n"));
