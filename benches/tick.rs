@@ -122,7 +122,7 @@ fn bench(c: &mut Criterion) {
     let force = exo_runtime::force_loop::ForceLoop::new(&cfg.force_loop, &cfg.limits, Duration::from_millis(20))
         .unwrap_or_else(|e| fail(&e.to_string()));
     let devices = ctl.sim().devices();
-    let mut side = ForceSide::new(force, devices.clock, devices.load_cell, devices.actuator);
+    let mut side = ForceSide::new(force, devices.clock, devices.load_cell, devices.actuator, &cfg.limits);
     let link = LoopLink::new(exo_runtime::tick::TickOutput { force_ref: 60.0, motor_enabled: true, velocity_ff: 0.0 });
     // One step of the force thread: F_ref from the link, load cell and drive through the
     // traits, the PI, the command, readings and faults back on the link.

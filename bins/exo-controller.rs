@@ -54,8 +54,6 @@ fn main() -> ExitCode {
 }
 
 fn main_with(args: &Args) -> Result<(), String> {
-    // First, so a SIGINT/SIGTERM during start-up is an emergency stop too, not a kill.
-    exo_runtime::realtime::install_signal_handlers()?;
     let (config, text, embedded) = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
@@ -76,8 +74,11 @@ fn main_with(args: &Args) -> Result<(), String> {
         Some(other) => return Err(format!("--pace = {other:?} is not allowed: \"fast\" or \"realtime\"")),
     };
     if args.check_config {
-        exo_runtime::controller::load_gpr(&config, embedded).map_err(|e| e.to_string())?;
+        // Everything a run builds: the models, the tick (GPR inputs, MFAC settings, limits),
+        // the force loop and the simulated device.
+        let gpr = exo_runtime::controller::load_gpr(&config, embedded).map_err(|e| e.to_string())?;
         exo_runtime::controller::leg_model(&config).map_err(|e| e.to_string())?;
+        exo_runtime::controller::SimController::new(&config, gpr).map_err(|e| e.to_string())?;
         println!("config OK: device {} ({} backend), law {}", config.device.name, config.device.backend, config.law.kind);
         return Ok(());
     }
@@ -96,6 +97,8 @@ fn main_with(args: &Args) -> Result<(), String> {
         );
         return if report.differing == 0 { Ok(()) } else { Err("the replay differs from the recording".into()) };
     }
+    // Before the models load, so a SIGINT/SIGTERM during start-up is an emergency stop too.
+    exo_runtime::realtime::install_signal_handlers()?;
     let options = RunOptions {
         log_path: args.log.clone(),
         duration_s: args.duration,

@@ -84,3 +84,19 @@ fn the_binary_checks_a_config_and_refuses_a_bad_one() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("law.mfac.w_r = 1.5 is outside [0, 1]"), "{err}");
 }
+
+#[test]
+fn limits_that_contradict_each_other_are_refused_by_name() {
+    // The plausible load-cell range must exceed the over-tension fault (1.2 x f_max = 216 N).
+    let e = error(&config_text(&[], "[checks]\nload_cell_max_n = 200.0\n"));
+    assert!(e.starts_with("config: checks.load_cell_max_n = 200 is outside (216, 10000]"), "{e}");
+    // A commanded step of dF_max must not look like a broken load cell.
+    let e = error(&config_text(&[], "[checks]\nload_cell_jump_n = 5.0\n"));
+    assert!(e.starts_with("config: checks.load_cell_jump_n = 5 is outside [10, 10000]"), "{e}");
+    // Under SCHED_FIFO the two loops need a CPU each.
+    let e = error(&config_text(&[], "[realtime]\ncontrol_cpu = 1\nforce_cpu = 1\n"));
+    assert!(e.contains("realtime.force_cpu") && e.contains("other than realtime.control_cpu"), "{e}");
+    // A crash must lose at most about a flush period.
+    let e = error(&config_text(&[("path = \"exo-session.mcap\"", "path = \"exo-session.mcap\"\nflush_period_s = 30.0")], ""));
+    assert_eq!(e, "config: logging.flush_period_s = 30 is outside [0.01, 5]");
+}

@@ -146,3 +146,56 @@ fn sigint_stops_the_binary_with_an_emergency_stop() {
     assert!(stdout.contains("supervisor: stopped (faults 0x20)"), "{stdout}");
     assert!(log.exists());
 }
+
+#[test]
+fn the_force_loop_ramps_down_and_stops_the_motor_when_the_control_tick_falls_silent() {
+    // The force side's watchdog: the control side stops publishing (a hung or dead control
+    // thread); the force loop and the plant go on.
+    let mut ctl = controller(&config_text(&[], ""));
+    let ticks = run_until(&mut ctl, 60.0);
+    let f0 = ticks.last().unwrap().r.force_ref;
+    assert!(f0 > 100.0, "MFAC assists: {f0} N");
+    let (_control, mut force, mut sim, link) = ctl.into_parts();
+    let mut faults = 0;
+    let mut tension = Vec::new();
+    for _ in 0..400 {
+        force.step(&link);
+        exo_runtime::controller::step_plant(&mut sim, &link).unwrap();
+        faults |= link.take_faults();
+        tension.push(sim.truth().actuator.tension);
+    }
+    let watchdog = exo_runtime::controller::CONTROL_WATCHDOG.as_millis() as usize;
+    assert_eq!(faults & fault::OVERRUN, fault::OVERRUN, "reported to the supervisor");
+    // Until the watchdog the cable holds the last reference; then it ramps down at the rate
+    // limit (10 N per 10 ms) and the motor is off once at pretension.
+    assert!((tension[watchdog - 5] - f0).abs() < 10.0, "held {} vs {f0} N", tension[watchdog - 5]);
+    let ramp_ms = ((f0 - 5.0) / 1.0).ceil() as usize;
+    assert!(tension[watchdog + ramp_ms / 2] < f0 - 0.3 * (f0 - 5.0), "ramping: {} N", tension[watchdog + ramp_ms / 2]);
+    for w in tension[watchdog..].windows(10) {
+        assert!(w[0] - w[9] < 10.0 + 3.0, "no faster than the rate limit: {} -> {}", w[0], w[9]);
+    }
+    assert!(*tension.last().unwrap() < 15.0, "slack at the end: {} N", tension.last().unwrap());
+}
+
+#[test]
+fn a_reset_is_taken_after_an_emergency_stop_at_high_force() {
+    // The cable goes slack by over 100 N within a tick or two: no sign of a broken load cell,
+    // so nothing keeps refusing the reset.
+    let mut ctl = controller(&config_text(&[], ""));
+    let before = run_until(&mut ctl, 60.0);
+    assert!(before.last().unwrap().r.force_measured > 100.0, "high tension: {}", before.last().unwrap().r.force_measured);
+    assert_eq!(ctl.apply_command(Command::EmergencyStop), Reply::Accepted);
+    let stopped = run_until(&mut ctl, 61.0);
+    assert!(stopped.iter().all(|k| !k.motor) && ctl.sim().truth().actuator.tension < 5.0);
+    assert_eq!(ctl.apply_command(Command::Reset), Reply::Accepted);
+    let after = run_until(&mut ctl, 62.5);
+    assert_eq!(after[0].r.supervisor, SupervisorCode::Calibrating as u8);
+    let calibrating: Vec<&Tick> = after.iter().take_while(|k| k.r.supervisor == SupervisorCode::Calibrating as u8).collect();
+    assert!(calibrating.len() >= 80 && calibrating.iter().all(|k| k.r.faults == 0), "a clean calibration");
+    // The simulated subject is still squatting, so the IMUs were zeroed on the squat: the knee
+    // then reads ~0 deg under 70+ N m, outside the GPR's training data, which faults at once
+    // (the calibration itself does not check that the user stands: see the closing note).
+    let first = after[calibrating.len()..].iter().find(|k| k.r.faults != 0).expect("the squat pose is caught").r;
+    assert!(t(&first) - t(&after[calibrating.len()].r) < 0.2, "soon after the calibration");
+    assert_eq!((first.supervisor, first.faults), (SupervisorCode::Fault as u8, fault::OUTSIDE_TRAINING_DATA));
+}

@@ -86,15 +86,22 @@ pub struct SensorChecks {
     wrench_stuck: [StuckDetector<[f64; 6]>; 2],
     load_jump: JumpDetector<f64>,
     load_stuck: StuckDetector<f64>,
+    /// Measured tension above which the cable pulls harder than the limits allow, N.
+    over_tension_n: f64,
+    /// Whether the motor was enabled on the last tick ([`Self::set_motor_enabled`]).
+    motor_enabled: bool,
     /// Which sensor raised the last fault (index of [`crate::record::sensor::NAMES`]).
     last_culprit: Option<usize>,
 }
 
 impl SensorChecks {
-    /// Checks with the `[checks]` thresholds.
-    pub fn new(settings: ChecksConfig) -> Self {
+    /// Checks with the `[checks]` thresholds; a measured tension above `over_tension_n` is an
+    /// actuator fault.
+    pub fn new(settings: ChecksConfig, over_tension_n: f64) -> Self {
         Self {
             settings,
+            over_tension_n,
+            motor_enabled: true,
             max_age: Duration::from_secs_f64(settings.max_age_ms / 1e3),
             imu_jump: [JumpDetector::new(settings.imu_jump_deg); 4],
             imu_stuck: [StuckDetector::new(settings.imu_stuck_ticks); 4],
@@ -108,12 +115,17 @@ impl SensorChecks {
 
     /// Forgets the last accepted values (after a reset).
     pub fn reset(&mut self) {
-        *self = Self::new(self.settings);
+        *self = Self::new(self.settings, self.over_tension_n);
     }
 
     /// The sensor that raised the last fault, by index of [`crate::record::sensor::NAMES`].
     pub fn last_culprit(&self) -> Option<usize> {
         self.last_culprit
+    }
+
+    /// Tells the checks whether the motor is driven (from the last tick's decision).
+    pub fn set_motor_enabled(&mut self, enabled: bool) {
+        self.motor_enabled = enabled;
     }
 
     /// The fault bits of `frame` (0: every reading usable). `load_cell_used`: whether the load
@@ -132,6 +144,11 @@ impl SensorChecks {
             let mut bits = device_bits(r.status);
             if bits == 0 {
                 bits = check_bits(r, now, self.max_age);
+            }
+            if bits != 0 {
+                // The knee may move while an IMU is gone: compare with what comes back, not
+                // with the last reading before the dropout.
+                self.imu_jump[k] = JumpDetector::new(self.settings.imu_jump_deg);
             }
             if bits == 0 {
                 let v = r.value;
@@ -168,12 +185,20 @@ impl SensorChecks {
         if bits == 0 {
             bits = check_bits(r, now, self.max_age);
         }
+        if bits != 0 || !self.motor_enabled {
+            // After a dropout, or with the motor off (the cable goes slack by tens of N in a
+            // tick), a step of the tension is no sign of a broken load cell.
+            self.load_jump = JumpDetector::new(self.settings.load_cell_jump_n);
+        }
         if bits == 0 {
             let max = self.settings.load_cell_max_n;
             let jumped = self.load_jump.update(r.value);
             let stuck = self.load_stuck.update(r.value);
             if jumped || stuck || r.value > max || r.value < -0.1 * max {
                 bits = fault::IMPLAUSIBLE_SENSOR;
+            } else if r.value > self.over_tension_n {
+                // A plausible reading, but more tension on the knee than the limits allow.
+                bits = fault::ACTUATOR;
             }
         }
         note(&mut self.last_culprit, bits, 6, &mut all);
@@ -203,7 +228,7 @@ mod tests {
 
     #[test]
     fn each_kind_of_bad_reading_raises_its_bit() {
-        let mut c = SensorChecks::new(ChecksConfig::default());
+        let mut c = SensorChecks::new(ChecksConfig::default(), 216.0);
         let t = Duration::from_millis(100);
         assert_eq!(c.check(&good(t)), 0);
         let mut f = good(t + Duration::from_millis(10));
@@ -230,7 +255,7 @@ mod tests {
 
     #[test]
     fn a_frozen_imu_is_flagged() {
-        let mut c = SensorChecks::new(ChecksConfig::default());
+        let mut c = SensorChecks::new(ChecksConfig::default(), 216.0);
         let mut f = good(Duration::from_millis(10));
         let mut bits = 0;
         for k in 0..6u64 {

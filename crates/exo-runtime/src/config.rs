@@ -749,6 +749,21 @@ impl Config {
         open_range("checks.wrench_jump", c.wrench_jump, 0.0, 1e5)?;
         open_range("checks.load_cell_jump_n", c.load_cell_jump_n, 0.0, 1e4)?;
         open_range("checks.load_cell_max_n", c.load_cell_max_n, 0.0, 1e4)?;
+        let over = crate::tick::OVER_TENSION * self.limits.f_max;
+        if c.load_cell_max_n <= over {
+            return Err(ConfigError::OutOfRange {
+                key: "checks.load_cell_max_n".into(),
+                value: c.load_cell_max_n,
+                allowed: format!("({over}, 10000]: above {} x limits.f_max, the over-tension fault", crate::tick::OVER_TENSION),
+            });
+        }
+        if c.load_cell_jump_n < self.limits.df_max {
+            return Err(ConfigError::OutOfRange {
+                key: "checks.load_cell_jump_n".into(),
+                value: c.load_cell_jump_n,
+                allowed: format!("[{}, 10000]: at least limits.df_max, or a commanded force step is a fault", self.limits.df_max),
+            });
+        }
         open_range("checks.wrench_max", c.wrench_max, 0.0, 1e5)?;
         int_range("checks.imu_stuck_ticks", i64::from(c.imu_stuck_ticks), 2, 10_000)?;
         int_range("checks.value_stuck_ticks", i64::from(c.value_stuck_ticks), 2, 10_000)?;
@@ -761,7 +776,8 @@ impl Config {
             return Err(invalid("logging.path", &g.path, "a file path"));
         }
         int_range("logging.queue_capacity", i64::from(g.queue_capacity), 16, crate::log::MAX_QUEUE_CAPACITY as i64)?;
-        range("logging.flush_period_s", g.flush_period_s, 0.01, 60.0)?;
+        // A crash loses at most about one flush period of log.
+        range("logging.flush_period_s", g.flush_period_s, 0.01, 5.0)?;
         if let Some(dev) = &self.ipc.device
             && (dev.is_empty() || dev.len() > 64 || !dev.chars().all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c)))
         {
@@ -778,6 +794,11 @@ impl Config {
             if let Some(cpu) = cpu {
                 int_range(key, i64::from(cpu), 0, 1023)?;
             }
+        }
+        if r.control_cpu.is_some() && r.control_cpu == r.force_cpu {
+            // Under SCHED_FIFO the force thread would pre-empt the control thread mid-write of
+            // the link and spin on it: the loops need a CPU each.
+            return Err(invalid("realtime.force_cpu", &format!("{:?}", r.force_cpu), "a CPU other than realtime.control_cpu's"));
         }
         Ok(())
     }

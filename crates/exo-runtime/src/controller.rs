@@ -26,7 +26,7 @@ use crate::link::LoopLink;
 use crate::config::{Config, LawKind};
 use crate::force_loop::ForceLoop;
 use crate::ipc::{AssistanceLaw as IpcLaw, Command, Refusal, RefusalReason, Reply};
-use crate::record::{SupervisorCode, TickRecord};
+use crate::record::{SupervisorCode, TickRecord, fault};
 use crate::supervisor::{Request, ResetRefused};
 use crate::tick::{ControlTick, FORCE_STEPS_PER_TICK, TickOutput};
 
@@ -226,6 +226,7 @@ impl<C, I, W> ControlSide<C, I, W> {
                 }
                 Err(ResetRefused::FaultPresent(bits)) => Reply::Refused(Refusal::fault_present(bits)),
                 Err(ResetRefused::NotFaulted(_)) => Reply::Refused(Refusal::new(RefusalReason::NotInFault)),
+                Err(ResetRefused::StillRamping) => Reply::Refused(Refusal::new(RefusalReason::NotAllowedInState)),
             },
             Command::SetSuppression(w_r) => match self.tick.set_w_r(w_r) {
                 Ok(()) => Reply::Accepted,
@@ -246,6 +247,10 @@ impl<C, I, W> ControlSide<C, I, W> {
     }
 }
 
+/// How long the force loop waits for a new output of the control tick (10 periods) before its
+/// watchdog takes over, on the device clock.
+pub const CONTROL_WATCHDOG: Duration = Duration::from_millis(100);
+
 /// The force loop with the load cell and the drive: the 1 kHz side.
 #[derive(Debug)]
 pub struct ForceSide<C, L, A> {
@@ -254,20 +259,71 @@ pub struct ForceSide<C, L, A> {
     load_cell: L,
     actuator: A,
     compute: f64,
+    f_min: f64,
+    df_per_step: f64,
+    last_sequence: u64,
+    last_change: Duration,
+    watchdog_force: Option<f64>,
 }
 
 impl<C: Clock, L: LoadCell, A: TendonActuator> ForceSide<C, L, A> {
-    /// The side of `force` driving `actuator` on `load_cell`'s tension.
-    pub fn new(force: ForceLoop, clock: C, load_cell: L, actuator: A) -> Self {
-        Self { force, clock, load_cell, actuator, compute: 0.0 }
+    /// The side of `force` driving `actuator` on `load_cell`'s tension within `limits`.
+    pub fn new(force: ForceLoop, clock: C, load_cell: L, actuator: A, limits: &crate::config::LimitsConfig) -> Self {
+        let df_per_step = limits.df_max / f64::from(FORCE_STEPS_PER_TICK);
+        let last_change = clock.now();
+        Self {
+            force,
+            clock,
+            load_cell,
+            actuator,
+            compute: 0.0,
+            f_min: limits.f_min,
+            df_per_step,
+            last_sequence: u64::MAX,
+            last_change,
+            watchdog_force: None,
+        }
+    }
+
+    /// What the force loop follows this step: the tick's output, unless
+    /// - SIGINT/SIGTERM arrived: motor off on this very step (the tick stops on its next);
+    /// - the tick has published nothing for [`CONTROL_WATCHDOG`] (its thread hung or died):
+    ///   ramp to pretension at the rate limit, then motor off, reporting [`fault::OVERRUN`];
+    ///   the drive then stays off until the tick itself disables the motor (its supervisor has
+    ///   faulted on the report), so a resuming tick cannot jump the cable back up.
+    fn guarded_output(&mut self, link: &LoopLink, now: Duration) -> TickOutput {
+        let (mut output, sequence) = link.output_and_sequence();
+        if sequence != self.last_sequence {
+            self.last_sequence = sequence;
+            self.last_change = now;
+        }
+        let silent = now.saturating_sub(self.last_change) > CONTROL_WATCHDOG;
+        if let Some(f) = self.watchdog_force {
+            if !output.motor_enabled && !silent {
+                self.watchdog_force = None;
+            } else {
+                let f = (f - self.df_per_step).max(self.f_min);
+                self.watchdog_force = Some(f);
+                output = TickOutput { force_ref: f, motor_enabled: silent && f > self.f_min, velocity_ff: 0.0 };
+                link.report_faults(fault::OVERRUN);
+            }
+        } else if silent && output.motor_enabled {
+            self.watchdog_force = Some(output.force_ref);
+            output.velocity_ff = 0.0;
+            link.report_faults(fault::OVERRUN);
+        }
+        if crate::realtime::signalled() {
+            output.motor_enabled = false;
+        }
+        output
     }
 
     /// One 1 kHz step on the tick's latest output from `link`; readings and faults back to it.
     /// Allocation-free.
     pub fn step(&mut self, link: &LoopLink) {
         let started = Instant::now();
-        let output = link.output();
         let now = self.clock.now();
+        let output = self.guarded_output(link, now);
         self.force.step(now, &mut self.load_cell, &mut self.actuator, &output);
         link.publish_readings(self.force.readings());
         link.report_faults(self.force.take_faults());
@@ -328,7 +384,7 @@ impl SimController {
         let d = sim.devices();
         let f_min = config.limits.f_min;
         let control = ControlSide::new(tick, d.clock.clone(), d.imus, d.wrench_front, d.wrench_rear, f_min);
-        let force = ForceSide::new(force, d.clock, d.load_cell, d.actuator);
+        let force = ForceSide::new(force, d.clock, d.load_cell, d.actuator, &config.limits);
         let link = LoopLink::new(*control.output());
         link.publish_energy(sim.truth().actuator.supply_energy);
         Ok(Self { sim, control, force, link, steps: 0, ticked: false })

@@ -4,8 +4,8 @@
 //! commanded off and the controller reset (bumpless restart).
 //!
 //! The load cell and drive readings of every step are kept for the control tick
-//! ([`crate::link::LoopLink`]). A load cell or drive problem skips the command of that period (the drive holds its last
-//! set-point) and is reported as [`fault`] bits, which the next control tick hands to the
+//! ([`crate::link::LoopLink`]). A load cell or drive problem (device error, NaN, stale) turns
+//! the drive off for that period and is reported as [`fault`] bits, which the next control tick hands to the
 //! supervisor (at most one control period later). Allocation-free, never panics.
 
 use core::time::Duration;
@@ -87,7 +87,9 @@ impl ForceLoop {
         let load_bits = reading_bits(&load, now, self.max_age);
         step.faults |= load_bits;
         let force = (load_bits == 0).then_some(load.value);
-        let state = if drive.status == 0 && drive.value.faults.is_empty() {
+        // Device error or a stale state (the position stands for the state's freshness).
+        let drive_bits = reading_bits(&Reading { value: drive.value.position, timestamp: drive.timestamp, status: drive.status }, now, self.max_age);
+        let state = if drive_bits == 0 && drive.value.faults.is_empty() {
             Some(drive.value)
         } else {
             step.faults |= fault::ACTUATOR;
@@ -103,6 +105,14 @@ impl ForceLoop {
             match command {
                 Some(c) if actuator.command(c).is_ok() => step.position = Some(c.value()),
                 _ => step.faults |= fault::ACTUATOR,
+            }
+        } else {
+            // Without a tension or a drive state the loop cannot follow the reference; a drive
+            // holding its last position could tighten the cable as the knee moves: motor off
+            // until the readings return (the supervisor faults on the next tick).
+            self.controller.reset();
+            if actuator.disable().is_err() {
+                step.faults |= fault::ACTUATOR;
             }
         }
         self.faults |= step.faults;

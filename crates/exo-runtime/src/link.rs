@@ -39,13 +39,14 @@ impl<const N: usize> SeqWords<N> {
         self.seq.store(s.wrapping_add(2), Ordering::Release);
     }
 
-    fn read(&self) -> [u64; N] {
+    /// The words and the sequence number of the write they come from.
+    fn read(&self) -> ([u64; N], u64) {
         loop {
             let before = self.seq.load(Ordering::Acquire);
             let words = core::array::from_fn(|i| self.words[i].load(Ordering::Relaxed));
             fence(Ordering::Acquire);
             if before.is_multiple_of(2) && self.seq.load(Ordering::Relaxed) == before {
-                return words;
+                return (words, before);
             }
             core::hint::spin_loop();
         }
@@ -99,8 +100,14 @@ impl LoopLink {
 
     /// Force side: the latest output of the tick.
     pub fn output(&self) -> TickOutput {
-        let [f, enabled, v] = self.output.read();
-        TickOutput { force_ref: f64::from_bits(f), motor_enabled: enabled != 0, velocity_ff: f64::from_bits(v) }
+        self.output_and_sequence().0
+    }
+
+    /// Force side: the latest output and a number that changes with every publication (the
+    /// force loop's watchdog on the control tick).
+    pub fn output_and_sequence(&self) -> (TickOutput, u64) {
+        let ([f, enabled, v], seq) = self.output.read();
+        (TickOutput { force_ref: f64::from_bits(f), motor_enabled: enabled != 0, velocity_ff: f64::from_bits(v) }, seq)
     }
 
     /// Force side: this step's readings.
@@ -122,7 +129,7 @@ impl LoopLink {
 
     /// Control side: the force loop's latest readings.
     pub fn readings(&self) -> ForceReadings {
-        let w = self.readings.read();
+        let (w, _) = self.readings.read();
         let flags = FaultFlags::from_bits((w[6] >> 16) as u16).unwrap_or(FaultFlags::DRIVE);
         ForceReadings {
             load_cell: Reading { value: f64::from_bits(w[0]), timestamp: Duration::from_nanos(w[1]), status: w[6] as u8 },

@@ -64,6 +64,7 @@ fn with_timing_of(a: &TickRecord, b: &TickRecord) -> TickRecord {
         compute_time: b.compute_time,
         solver_time: b.solver_time,
         overruns: b.overruns,
+        force_overruns: b.force_overruns,
         dropped_records: b.dropped_records,
         power: b.power,
         ..*a

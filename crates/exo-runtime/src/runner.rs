@@ -517,7 +517,8 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerE
     };
 
     // Sample buffers, allocated before the loops.
-    let expected_ticks = ((duration + 5.0) * 100.0) as usize + 16;
+    // Timing samples of at most an hour are kept (a longer run keeps its first hour).
+    let expected_ticks = ((duration.min(3600.0) + 5.0) * 100.0) as usize + 16;
     let force_samples = if realtime { expected_ticks * 10 } else { expected_ticks };
     let timing = ForceTiming { compute: Vec::with_capacity(force_samples), wake: Vec::with_capacity(if realtime { force_samples } else { 0 }), overruns: 0 };
     let mut session = Session {

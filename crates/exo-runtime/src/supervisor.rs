@@ -61,6 +61,9 @@ pub enum ResetRefused {
     /// The fault is still there.
     #[error("reset refused: faults {0:#x} are still detected")]
     FaultPresent(u32),
+    /// The fault's ramp to pretension has not finished (the motor is still on).
+    #[error("reset refused: the force is still ramping to pretension")]
+    StillRamping,
 }
 
 /// What the supervisor lets the tick do.
@@ -128,6 +131,8 @@ impl Supervisor {
     pub fn check_reset(&self, detected: u32) -> Result<(), ResetRefused> {
         match self.state {
             SupervisorCode::Fault | SupervisorCode::Stopped if detected != 0 => Err(ResetRefused::FaultPresent(detected)),
+            // Restarting mid-ramp would jump the force reference to F_min in one tick.
+            SupervisorCode::Fault if self.motor_enabled => Err(ResetRefused::StillRamping),
             SupervisorCode::Fault | SupervisorCode::Stopped => Ok(()),
             other => Err(ResetRefused::NotFaulted(other)),
         }
@@ -264,6 +269,26 @@ mod tests {
             Supervisor::new(SupervisorSettings::default()).check_reset(0),
             Err(ResetRefused::NotFaulted(SupervisorCode::Startup))
         );
+    }
+
+    #[test]
+    fn no_reset_while_the_fault_ramp_runs() {
+        let mut s = assisting();
+        for _ in 0..10 {
+            s.step(0, Request::None, 100.0);
+        }
+        let d = s.step(fault::SOLVER, Request::None, 100.0);
+        assert!(d.motor_enabled && d.force_ref > 50.0, "ramping: {d:?}");
+        assert_eq!(s.check_reset(0), Err(ResetRefused::StillRamping));
+        let before = d.force_ref;
+        let d = s.step(0, Request::Reset, 100.0);
+        assert_eq!(d.state, SupervisorCode::Fault, "refused");
+        assert!((before - d.force_ref).abs() <= 10.0 + 1e-12, "the ramp goes on at the rate limit");
+        let mut last = d;
+        while last.motor_enabled {
+            last = s.step(0, Request::None, 100.0);
+        }
+        assert_eq!(s.check_reset(0), Ok(()), "after the ramp a reset is taken");
     }
 
     #[test]

@@ -34,6 +34,9 @@ use crate::supervisor::{Decision, Request, Supervisor, SupervisorSettings};
 pub const CONTROL_PERIOD: f64 = 0.01;
 /// Force-loop steps per control tick (1 kHz / 100 Hz).
 pub const FORCE_STEPS_PER_TICK: u32 = 10;
+/// A measured tension above this multiple of F_max is an actuator fault (the force loop's
+/// overshoot and the load cell's noise stay well below it).
+pub const OVER_TENSION: f64 = 1.2;
 
 /// Why the tick could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -160,7 +163,10 @@ impl ControlTick {
         let moment_arm = MomentArm::default();
         let estimator = ImuJointEstimator::new(&model, &ImuLayout::exo_muscle())?;
         let pipeline_config = PipelineConfig { moment_arm, ..PipelineConfig::default() };
-        let nq = model.nq().min(MAX_JOINTS);
+        if model.nq() > MAX_JOINTS {
+            return Err(TickError::Law(format!("the leg model has {} joints; a tick record holds at most {MAX_JOINTS}", model.nq())));
+        }
+        let nq = model.nq();
         let pipeline = KneeTorquePipeline::new(model, &pipeline_config)?;
         let policy = FallbackPolicy { box_margin: config.subject.gpr_box_margin, max_std: config.subject.gpr_max_std };
         let set = match &mut gpr {
@@ -206,7 +212,7 @@ impl ControlTick {
             fatigue,
             laws,
             supervisor,
-            checks: SensorChecks::new(config.checks),
+            checks: SensorChecks::new(config.checks, OVER_TENSION * config.limits.f_max),
             nq,
             q: [0.0; MAX_JOINTS],
             history: [0.0; MAX_HORIZON + 8],
@@ -313,6 +319,12 @@ impl ControlTick {
     /// One 100 Hz tick on `frame`, with the fault bits the force loop reported since the last
     /// tick and an outside `request`.
     pub fn run_once(&mut self, frame: &SensorFrame, force_loop_faults: u32, request: Request) -> TickOutput {
+        if request == Request::Reset && self.supervisor.check_reset(0).is_ok() {
+            // The jump and stuck detectors compare with the last accepted values; after a fault
+            // those may be long gone (a slack cable, a moved knee): start them afresh, so a
+            // lasting shift does not refuse every reset.
+            self.checks.reset();
+        }
         let mut detected = self.checks.check(frame) | force_loop_faults;
         let r = &mut self.record;
         *r = TickRecord {
@@ -388,6 +400,7 @@ impl ControlTick {
             LawKind::Mfac => LawCode::Mfac,
         } as u8;
         self.tick += 1;
+        self.checks.set_motor_enabled(decision.motor_enabled);
         TickOutput { force_ref: r.force_ref, motor_enabled: decision.motor_enabled, velocity_ff }
     }
 
