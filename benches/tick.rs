@@ -93,9 +93,8 @@ fn tails(name: &str, feed: &mut Feed) {
             t.elapsed().as_secs_f64()
         })
         .collect();
-    samples.sort_by(f64::total_cmp);
-    let at = |q: f64| samples[((samples.len() - 1) as f64 * q) as usize] * 1e6;
-    println!("{name}: median {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us over 20000 ticks", at(0.5), at(0.99), at(0.999), at(1.0));
+    // The runner's own percentiles, as in exo-controller's summary and timing report.
+    println!("{name}: {}", exo_runtime::runner::Percentiles::of(&mut samples));
 }
 
 fn bench(c: &mut Criterion) {

@@ -141,10 +141,7 @@ impl SensorChecks {
         }
         for k in 0..4 {
             let r = &frame.imus[k];
-            let mut bits = device_bits(r.status);
-            if bits == 0 {
-                bits = check_bits(r, now, self.max_age);
-            }
+            let mut bits = reading_bits(r, now, self.max_age);
             if bits != 0 {
                 // The knee may move while an IMU is gone: compare with what comes back, not
                 // with the last reading before the dropout.
@@ -181,10 +178,7 @@ impl SensorChecks {
             note(&mut self.last_culprit, bits, 4 + j, &mut all);
         }
         let r = &frame.load_cell;
-        let mut bits = device_bits(r.status);
-        if bits == 0 {
-            bits = check_bits(r, now, self.max_age);
-        }
+        let mut bits = reading_bits(r, now, self.max_age);
         if bits != 0 || !self.motor_enabled {
             // After a dropout, or with the motor off (the cable goes slack by tens of N in a
             // tick), a step of the tension is no sign of a broken load cell.

@@ -194,23 +194,21 @@ fn law_name(l: LawKind) -> String {
     }
 }
 
-/// Pushes to the log; in lock-step (not real-time) waits for room instead of dropping.
-fn log_push(logger: &Logger, record: &TickRecord, wait: bool) {
-    if wait {
-        while logger.queued() >= logger.capacity() && logger.is_writing() {
-            std::thread::sleep(std::time::Duration::from_micros(200));
-        }
+/// In lock-step (not real-time) a push waits for room in the queue instead of dropping.
+fn wait_for_room(logger: &Logger, wait: bool) {
+    while wait && logger.queued() >= logger.capacity() && logger.is_writing() {
+        std::thread::sleep(std::time::Duration::from_micros(200));
     }
+}
+
+fn log_push(logger: &Logger, record: &TickRecord, wait: bool) {
+    wait_for_room(logger, wait);
     logger.push(record);
 }
 
 fn log_event(logger: Option<&Logger>, event: &EventRecord, wait: bool) {
     if let Some(l) = logger {
-        if wait {
-            while l.queued() >= l.capacity() && l.is_writing() {
-                std::thread::sleep(std::time::Duration::from_micros(200));
-            }
-        }
+        wait_for_room(l, wait);
         l.push_event(event);
     }
 }
