@@ -3,12 +3,12 @@
 // bounds, and a controller must not.
 #![allow(clippy::manual_clamp)]
 
-pub mod controller;
+mod mfac;
 pub mod horizon;
 pub mod law;
 pub mod settings;
 
-pub use controller::{Mfac, MfacError, MfacOutput, SolvePath};
+pub use mfac::{Mfac, MfacError, MfacOutput, SolvePath};
 pub use law::{
     AssistanceInput, AssistanceLaw, AssistanceOutput, AssistanceStatus, ConstantFraction,
     ForceLimits, NoAssistance, PAPER_CONSTANT_FRACTION,

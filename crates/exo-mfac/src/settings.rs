@@ -28,8 +28,10 @@ pub enum SettingsError {
     },
 }
 
-/// Order of the Taylor prediction of the knee torque over the horizon (eq 21).
+/// Order of the Taylor prediction of the knee torque over the horizon (eq 21). With the `serde`
+/// feature it reads from `"first"` or `"second"`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Deserialize), serde(rename_all = "lowercase"))]
 pub enum TaylorOrder {
     /// `tau_(c+i) = tau_(c+i-1) + tau_dot dt`: the reduction the paper suggests for fast motion.
     First,
@@ -182,7 +184,13 @@ impl MfacSettings {
 
 /// Builder of [`MfacSettings`]; every field has a one-line doc and a default except `c_f` and
 /// `m_th`. [`build`](Self::build) validates and names the first bad field.
+///
+/// Its [`Default`] is the one place the MFAC defaults are set (the Python bindings take theirs
+/// from it). With the `serde` feature the builder deserialises from a table (e.g. TOML) with
+/// the fields' names as keys: a missing key keeps its default, an unknown key is an error that
+/// names it.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Deserialize), serde(default, deny_unknown_fields))]
 pub struct MfacSettingsBuilder {
     /// Horizon N (>= 3). Default 10.
     pub horizon: usize,
@@ -243,6 +251,7 @@ pub struct MfacSettingsBuilder {
 }
 
 impl Default for MfacSettingsBuilder {
+    /// The MFAC defaults (the paper's values where it gives them); `c_f` and `m_th` unset.
     fn default() -> Self {
         Self {
             horizon: 10,
@@ -515,5 +524,26 @@ mod tests {
             assert_eq!(b.build().unwrap_err().to_string(), msg);
         }
         assert!(base().taylor_order(TaylorOrder::First).history_len(Some(2)).build().is_ok());
+    }
+
+    /// An empty table gives the builder's defaults; keys set fields (the optional ones
+    /// included), the others keep their defaults; an unknown key is refused by name.
+    #[cfg(feature = "serde")]
+    #[test]
+    fn deserialises_with_the_builders_defaults() {
+        let read = |s: &str| toml::from_str::<MfacSettingsBuilder>(s);
+        assert_eq!(read("").unwrap(), MfacSettingsBuilder::default());
+        let table = "c_f = 100.0\nm_th = 0.1\nhorizon = 25\nf_max = 150\ntaylor_order = \"first\"\n\
+                     tau_dot_clip = 40.0\nhistory_len = 4\npolish = false\n";
+        let want = base().horizon(25).f_max(150.0).taylor_order(TaylorOrder::First).tau_dot_clip(Some(40.0));
+        assert_eq!(read(table).unwrap(), want.history_len(Some(4)).polish(false));
+        assert!(read(table).unwrap().build().is_ok());
+        assert_eq!(read("taylor_order = \"second\"").unwrap().taylor_order, TaylorOrder::Second);
+        let err = read("c_f = 100.0\nhorizn = 25\n").unwrap_err().to_string();
+        assert!(err.contains("unknown field `horizn`"), "{err}");
+        let err = read("taylor_order = 2").unwrap_err().to_string();
+        assert!(err.contains("taylor_order = 2") && err.contains("wanted string"), "{err}");
+        let err = read("taylor_order = \"third\"").unwrap_err().to_string();
+        assert!(err.contains("unknown variant `third`, expected `first` or `second`"), "{err}");
     }
 }

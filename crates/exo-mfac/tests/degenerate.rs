@@ -1,4 +1,4 @@
-//! One test per degenerate case of issue 4: each yields a visible status and a force within
+//! One test per degenerate case of MFAC: each yields a visible status and a force within
 //! the limits (pretension, maximum assistance or the nearest allowed band, reached at the rate
 //! limit), and the nominal behaviour the paper describes.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]

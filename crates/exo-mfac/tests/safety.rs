@@ -1,4 +1,4 @@
-//! The safety property of issue 4: for any input whatsoever (NaN and infinities included),
+//! The safety property of MFAC: for any input whatsoever (NaN and infinities included),
 //! F_min <= F_ref <= F_max and |F_ref - F_prev| <= dF_max, with F_prev first clamped into the
 //! limits (a non-finite F_prev counts as F_min); the same holds along the whole horizon, and no
 //! output is NaN.

@@ -3,7 +3,7 @@
 
 use exo_mfac::{
     AssistanceInput, AssistanceLaw, AssistanceStatus, ConstantFraction, ForceLimits, Mfac,
-    MfacSettings, NoAssistance, TaylorOrder,
+    MfacSettings, MfacSettingsBuilder, NoAssistance, TaylorOrder,
 };
 use exo_core::knee::MomentArm;
 use numpy::{AllowTypeChange, PyArray1, PyArrayLike1};
@@ -44,8 +44,14 @@ fn with_tick<R>(
     f(&AssistanceInput { v, e, tau_hat, tau_history: hist, theta_rad: theta_deg.to_radians(), f_prev })
 }
 
+/// The MFAC defaults: `MfacSettingsBuilder::default()`, the one place they are set.
+fn defaults() -> MfacSettingsBuilder {
+    MfacSettingsBuilder::default()
+}
+
 /// The MFAC of eqs 19-30 (Gauss-Newton QPs: an active-set method, Clarabel when that is not
-/// certified). All settings keyword-only.
+/// certified). All settings keyword-only; c_f and m_th are required, every other one omitted
+/// takes the MfacSettingsBuilder default (listed in exo/mfac.pyi).
 #[pyclass(name = "Mfac", module = "exo.mfac")]
 struct PyMfac {
     inner: Mfac,
@@ -54,11 +60,16 @@ struct PyMfac {
 #[pymethods]
 impl PyMfac {
     #[new]
-    #[pyo3(signature = (*, c_f, m_th, horizon = 10, dt = 0.01, r = 0.5, v_m = 1.0, w_r = 0.5,
-        w = 1.0, p_max = 0.3, f_min = 5.0, f_max = 180.0, df_max = 10.0, history_len = None,
-        taylor_order = 2, tau_dot_clip = None, tau_ddot_clip = None, activation_floor = 1e-3,
-        max_iterations = 20, step_tolerance = 1e-6, qp_tolerance = 1e-8, qp_max_iter = 100,
-        polish = true, warm_active_set = true, active_set = true))]
+    #[pyo3(signature = (*, c_f, m_th, horizon = defaults().horizon as i64, dt = defaults().dt,
+        r = defaults().r, v_m = defaults().v_m, w_r = defaults().w_r, w = defaults().w,
+        p_max = defaults().p_max, f_min = defaults().f_min, f_max = defaults().f_max,
+        df_max = defaults().df_max, history_len = None,
+        taylor_order = i64::from(defaults().taylor_order.as_u8()), tau_dot_clip = None,
+        tau_ddot_clip = None, activation_floor = defaults().activation_floor,
+        max_iterations = i64::from(defaults().max_iterations),
+        step_tolerance = defaults().step_tolerance, qp_tolerance = defaults().qp_tolerance,
+        qp_max_iter = i64::from(defaults().qp_max_iter), polish = defaults().polish,
+        warm_active_set = defaults().warm_active_set, active_set = defaults().active_set))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         c_f: f64,
