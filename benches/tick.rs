@@ -1,4 +1,4 @@
-//! The controller's loops (issue 6, item 8): one full 100 Hz control tick (IMU estimator eq 1,
+//! The controller's loops: one full 100 Hz control tick (IMU estimator eq 1,
 //! knee torques eqs 3-6, GPR eq 18 with its std, fatigue eq 8, the law, the supervisor, the
 //! record) and one 1 kHz force-loop step (load cell and drive state through the traits, the PI
 //! of Fig. 6, the position command).
@@ -19,11 +19,11 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use exo_runtime::config::Config;
-use exo_runtime::controller::{ForceSide, SimController, load_gpr};
-use exo_runtime::link::LoopLink;
-use exo_runtime::record::{TickRecord, sensor};
-use exo_runtime::replay::Replay;
+use exo_runtime::Config;
+use exo_runtime::{ForceSide, SimController, load_gpr};
+use exo_runtime::LoopLink;
+use exo_record::{TickRecord, sensor};
+use exo_runtime::Replay;
 
 fn config(replace: &[(&str, &str)], append: &str) -> Config {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -94,7 +94,7 @@ fn tails(name: &str, feed: &mut Feed) {
         })
         .collect();
     // The runner's own percentiles, as in exo-controller's summary and timing report.
-    println!("{name}: {}", exo_runtime::runner::Percentiles::of(&mut samples));
+    println!("{name}: {}", exo_runtime::Percentiles::of(&mut samples));
 }
 
 fn bench(c: &mut Criterion) {
@@ -118,11 +118,12 @@ fn bench(c: &mut Criterion) {
     for _ in 0..300 {
         let _ = ctl.run_tick();
     }
-    let force = exo_runtime::force_loop::ForceLoop::new(&cfg.force_loop, &cfg.limits, Duration::from_millis(20))
+    let limits = cfg.force_limits().unwrap_or_else(|e| fail(&e.to_string()));
+    let force = exo_runtime::ForceLoop::new(&cfg.force_loop, &limits, Duration::from_millis(20))
         .unwrap_or_else(|e| fail(&e.to_string()));
     let devices = ctl.sim().devices();
-    let mut side = ForceSide::new(force, devices.clock, devices.load_cell, devices.actuator, &cfg.limits);
-    let link = LoopLink::new(exo_runtime::tick::TickOutput { force_ref: 60.0, motor_enabled: true, velocity_ff: 0.0 });
+    let mut side = ForceSide::new(force, devices.clock, devices.load_cell, devices.actuator, &limits);
+    let link = LoopLink::new(exo_runtime::TickOutput { force_ref: 60.0, motor_enabled: true, velocity_ff: 0.0 });
     // One step of the force thread: F_ref from the link, load cell and drive through the
     // traits, the PI, the command, readings and faults back on the link.
     g.bench_function("force_loop_step", |b| b.iter(|| side.step(black_box(&link))));

@@ -1,17 +1,25 @@
-//! `exo-controller`: the device binary (issue 6). Runs the controller of one device from its
+//! `exo-controller`: the device binary. Runs the controller of one device from its
 //! TOML configuration (the bundled default without `--config`: the simulated S1, static squat,
 //! MFAC, the bundled GPR model), prints a summary and leaves an MCAP log; `--check-config`
 //! only validates; `--replay FILE.mcap` re-runs a recorded session through the same tick.
+//! Exit code 0, or 2 with `exo-controller: error: MESSAGE` (a replay that differs included).
+//!
+//! MFAC paper equations: the 100 Hz tick it runs evaluates eqs 1-6 (joint state, shoe
+//! wrenches, knee torques), eq 18 (GPR activation E), eq 8 (fatigue V) and the configured law
+//! (eq 30 with a fixed p, or the MFAC of eqs 19-30).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::Parser;
-use exo_runtime::config::{Config, DEFAULT_CONFIG, Pace};
-use exo_runtime::runner::{RunOptions, run};
+// Shared with `exo sim run`.
+#[path = "shared/device_config.rs"]
+mod device_config;
 
-/// The bundled default model, embedded so the default configuration runs from any directory.
-const DEFAULT_MODEL: &str = include_str!("../models/s1-default.gpr.json");
+use clap::Parser;
+use exo_runtime::{RunOptions, run};
+use exo_sim::Pace;
+
+use crate::device_config::DeviceConfig;
 
 #[derive(Debug, Parser)]
 #[command(name = "exo-controller", version, about = "Run the fatigue-aware knee exoskeleton controller of one device")]
@@ -54,14 +62,8 @@ fn main() -> ExitCode {
 }
 
 fn main_with(args: &Args) -> Result<(), String> {
-    let (config, text, embedded) = match &args.config {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-            let base = path.parent().map(PathBuf::from).unwrap_or_default();
-            (Config::from_toml_str(&text, &base).map_err(|e| format!("{}: {e}", path.display()))?, text, None)
-        }
-        None => (Config::bundled_default().map_err(|e| e.to_string())?, DEFAULT_CONFIG.to_owned(), Some(DEFAULT_MODEL)),
-    };
+    let DeviceConfig { config, text, embedded_model: embedded } =
+        device_config::read(args.config.as_deref(), |path, e| format!("{}: {e}", path.display()))?;
     if let Some(d) = args.duration
         && !(d.is_finite() && d > 0.0 && d <= 86_400.0)
     {
@@ -76,14 +78,14 @@ fn main_with(args: &Args) -> Result<(), String> {
     if args.check_config {
         // Everything a run builds: the models, the tick (GPR inputs, MFAC settings, limits),
         // the force loop and the simulated device.
-        let gpr = exo_runtime::controller::load_gpr(&config, embedded).map_err(|e| e.to_string())?;
-        exo_runtime::controller::leg_model(&config).map_err(|e| e.to_string())?;
-        exo_runtime::controller::SimController::new(&config, gpr).map_err(|e| e.to_string())?;
-        println!("config OK: device {} ({} backend), law {}", config.device.name, config.device.backend, config.law.kind);
+        let gpr = exo_runtime::load_gpr(&config, embedded).map_err(|e| e.to_string())?;
+        exo_runtime::leg_model(&config).map_err(|e| e.to_string())?;
+        exo_runtime::SimController::new(&config, gpr).map_err(|e| e.to_string())?;
+        println!("config OK: device {} ({} backend), law {}", config.device.name, config.device.backend.name(), config.law().code().name());
         return Ok(());
     }
     if let Some(path) = &args.replay {
-        let report = exo_runtime::replay::replay_file(&config, path, embedded).map_err(|e| e.to_string())?;
+        let report = exo_runtime::replay_file(&config, path, embedded).map_err(|e| e.to_string())?;
         println!(
             "replayed {} ticks of {}: {} differ from the recording{}; last F_ref recorded {:.3} N, replayed {:.3} N; V {:.4} / {:.4}",
             report.ticks,
@@ -98,7 +100,7 @@ fn main_with(args: &Args) -> Result<(), String> {
         return if report.differing == 0 { Ok(()) } else { Err("the replay differs from the recording".into()) };
     }
     // Before the models load, so a SIGINT/SIGTERM during start-up is an emergency stop too.
-    exo_runtime::realtime::install_signal_handlers()?;
+    exo_runtime::install_signal_handlers()?;
     let options = RunOptions {
         log_path: args.log.clone(),
         duration_s: args.duration,

@@ -236,7 +236,7 @@ class IpoptMfac:
 
 
 def random_case(rng: np.random.Generator, prm: MfacParams, fatigue: bool, max_tries: int = 1000) -> MfacCase:
-    """A random feasible tick in the ranges of issue 4: V_c in [0, 0.95], torques 20-150 N*m,
+    """A random feasible tick in the ranges the MFAC tests use: V_c in [0, 0.95], torques 20-150 N*m,
     knee angles 10-100 deg, F_prev anywhere feasible; E_c above (fatigue) or below M_th."""
     n_l = prm.hist
     for _ in range(max_tries):

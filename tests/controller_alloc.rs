@@ -1,4 +1,4 @@
-//! The hot path allocates nothing after start-up (issue 6, item 8; STYLE.md item 11): a
+//! The hot path allocates nothing after start-up (STYLE.md item 11): a
 //! counting global allocator around 100,000 control ticks with each law (MFAC: its active-set
 //! path allocates nothing; only a Clarabel fallback solve would, one hash table per QP, as
 //! documented in exo-mfac, and the test counts those solves), and around the whole lock-step
@@ -8,8 +8,8 @@
 mod controller_support;
 
 use controller_support::{config_text, controller, parse, run_ticks};
-use exo_runtime::record::{SolverPathCode, TickRecord, sensor};
-use exo_runtime::replay::Replay;
+use exo_record::{SolverPathCode, TickRecord, sensor};
+use exo_runtime::Replay;
 use exo_testkit::{CountingAllocator, allocations_in};
 
 #[global_allocator]

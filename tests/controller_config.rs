@@ -1,11 +1,11 @@
-//! Bad configurations are errors that name the key and the allowed range (issue 6, item 1);
+//! Bad configurations are errors that name the key and the allowed range;
 //! the bundled default and the commented example are valid.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod controller_support;
 
 use controller_support::{config_text, parse, repo};
-use exo_runtime::config::{Config, LawKind};
+use exo_runtime::Config;
 
 fn error(text: &str) -> String {
     parse(text).err().map(|e| e.to_string()).unwrap_or_else(|| panic!("accepted:\n{text}"))
@@ -14,8 +14,8 @@ fn error(text: &str) -> String {
 #[test]
 fn bundled_default_and_example_are_valid() {
     let d = Config::bundled_default().unwrap();
-    assert_eq!(d.law_kind(), LawKind::Mfac);
-    assert_eq!(d.sim.as_ref().unwrap().subject, "s1");
+    assert_eq!(d.law(), exo_record::Law::Mfac);
+    assert_eq!(d.sim.as_ref().unwrap().subject, exo_sim::SubjectChoice::S1);
     assert_eq!(d.law.mfac.w_r, 0.95);
     let example = Config::load(repo().join("config/example.toml")).unwrap();
     assert_eq!(example.checks.max_age_ms, 20.0);
@@ -52,20 +52,29 @@ fn an_out_of_range_value_names_the_key_and_the_range() {
     assert_eq!(e, "config: law.constant.fraction = 2 is outside [0, 1]");
     let e = error(&config_text(&[], "[realtime]\ncontrol_priority = 120\n"));
     assert_eq!(e, "config: realtime.control_priority = 120 is outside [1, 99]");
+    // A fault entry is typed when it is read: the error names the entry, its line and the key.
     let e = error(&config_text(&[], "[[sim.faults]]\ntarget = \"load_cell\"\nkind = \"nan\"\nstart_s = -1.0\n"));
-    assert_eq!(e, "config: sim.faults[0].start_s = -1 is outside [0, 86400]");
+    assert!(e.starts_with("config: sim.faults[0]: ") && e.ends_with("start_s = -1 is outside [0, 86400]"), "{e}");
 }
 
 #[test]
 fn bad_choices_say_what_is_allowed() {
     let e = error(&config_text(&[("backend = \"sim\"", "backend = \"can\"")], ""));
     assert!(e.contains("device.backend = \"can\" is not available yet"), "{e}");
+    // Closed sets are enums: the error names the key, shows the line and lists the set.
     let e = error(&config_text(&[("kind = \"mfac\"", "kind = \"pid\"")], ""));
-    assert_eq!(e, "config: law.kind = \"pid\" is not allowed: one of \"none\", \"constant\", \"mfac\"");
+    assert!(e.starts_with("config: law.kind: ") && e.contains("kind = \"pid\""), "{e}");
+    assert!(e.ends_with("unknown variant `pid`, expected one of `none`, `constant`, `mfac`"), "{e}");
     let e = error(&config_text(&[], "[[sim.faults]]\ntarget = \"knee\"\nkind = \"nan\"\nstart_s = 1.0\n"));
-    assert!(e.starts_with("config: sim.faults[0].target = \"knee\" is not allowed: one of imu.thigh"), "{e}");
+    assert!(e.starts_with("config: sim.faults[0].target: ") && e.contains("unknown variant `knee`, expected one of `imu.thigh`"), "{e}");
+    let e = error(&config_text(&[], "[[sim.faults]]\ntarget = \"actuator\"\nkind = \"nan\"\nstart_s = 1.0\n"));
+    assert!(e.starts_with("config: sim.faults[0]: ") && e.contains("the actuator takes unresponsive, over_current"), "{e}");
     let e = error(&config_text(&[("motion = \"static_squat\"", "motion = \"dance\"")], ""));
-    assert!(e.contains("sim.motion = \"dance\""), "{e}");
+    assert!(e.starts_with("config: sim.motion: ") && e.contains("unknown variant `dance`, expected one of `m1`"), "{e}");
+    let e = error(&config_text(&[("m_th = 0.08", "m_th = 0.08\ngpr_std = \"median\"")], ""));
+    assert!(e.starts_with("config: subject.gpr_std: ") && e.contains("unknown variant `median`, expected `exact` or `mean_only`"), "{e}");
+    let e = error(&config_text(&[("pace = \"fast\"", "pace = \"slow\"")], ""));
+    assert!(e.starts_with("config: sim.pace: ") && e.contains("unknown variant `slow`"), "{e}");
     let e = error("not toml [");
     assert!(e.starts_with("config: TOML parse error"), "{e}");
 }

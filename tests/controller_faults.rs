@@ -8,8 +8,8 @@
 mod controller_support;
 
 use controller_support::{Tick, config_text, controller, run_until, t};
-use exo_runtime::ipc::{Command, Reply};
-use exo_runtime::record::{SupervisorCode, fault};
+use exo_ipc::{Command, Reply};
+use exo_record::{SupervisorCode, fault};
 
 const START: f64 = 3.0;
 
@@ -115,11 +115,11 @@ fn bad_commands_are_refused_and_change_nothing() {
     let w = ctl.tick().w_r();
     assert!(matches!(ctl.apply_command(Command::SetSuppression(1.5)), Reply::Refused(_)));
     assert_eq!(ctl.tick().w_r(), w);
-    assert!(matches!(ctl.apply_command(Command::SetLaw(exo_runtime::ipc::AssistanceLaw::Constant { fraction: -0.1 })), Reply::Refused(_)));
-    assert_eq!(ctl.tick().law(), exo_runtime::config::LawKind::Mfac);
+    assert!(matches!(ctl.apply_command(Command::SetLaw(exo_record::Law::Constant { fraction: -0.1 })), Reply::Refused(_)));
+    assert_eq!(ctl.tick().law(), exo_record::Law::Mfac);
     assert_eq!(ctl.apply_command(Command::SetSuppression(0.8)), Reply::Accepted);
     assert_eq!(ctl.tick().w_r(), 0.8);
-    assert_eq!(ctl.apply_command(Command::SetLaw(exo_runtime::ipc::AssistanceLaw::None)), Reply::Accepted);
+    assert_eq!(ctl.apply_command(Command::SetLaw(exo_record::Law::None)), Reply::Accepted);
     let ticks = run_until(&mut ctl, 3.5);
     assert!(ticks.iter().all(|k| k.r.faults == 0));
     assert_eq!(ticks.last().unwrap().r.force_ref, 5.0, "no assistance after the switch");
@@ -160,11 +160,11 @@ fn the_force_loop_ramps_down_and_stops_the_motor_when_the_control_tick_falls_sil
     let mut tension = Vec::new();
     for _ in 0..400 {
         force.step(&link);
-        exo_runtime::controller::step_plant(&mut sim, &link).unwrap();
+        exo_runtime::step_plant(&mut sim, &link).unwrap();
         faults |= link.take_faults();
         tension.push(sim.truth().actuator.tension);
     }
-    let watchdog = exo_runtime::controller::CONTROL_WATCHDOG.as_millis() as usize;
+    let watchdog = exo_runtime::CONTROL_WATCHDOG.as_millis() as usize;
     assert_eq!(faults & fault::OVERRUN, fault::OVERRUN, "reported to the supervisor");
     // Until the watchdog the cable holds the last reference; then it ramps down at the rate
     // limit (10 N per 10 ms) and the motor is off once at pretension.

@@ -1,4 +1,4 @@
-//! The iceoryx2 round trip with the real device binary (issue 6, "How it is checked"): an
+//! The iceoryx2 round trip with the real device binary: an
 //! `exo-controller` runs the simulated S1 at real-time pace on its two threads with IPC on;
 //! `exo monitor --once` (another process) receives its state; `exo cmd set-wr` changes w_r and
 //! the next sample shows it; an out-of-range w_r is refused with the reason and changes
@@ -12,8 +12,8 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use controller_support::realtime_ipc_config;
-use exo_runtime::log::TickReader;
-use exo_runtime::record::{SupervisorCode, fault};
+use exo_log::TickReader;
+use exo_record::{SupervisorCode, fault};
 
 const PREFIX: &str = "exo-ctl-test";
 
@@ -50,7 +50,7 @@ impl Drop for Running {
 
 #[test]
 fn a_monitor_receives_the_controllers_state_and_commands_change_w_r_or_are_refused() {
-    if !exo_runtime::ipc::shared_memory_available() {
+    if !exo_ipc::shared_memory_available() {
         println!("skipped: /dev/shm is not available, iceoryx2 needs POSIX shared memory");
         return;
     }

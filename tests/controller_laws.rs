@@ -1,6 +1,5 @@
 //! The simulated static squat of S1 under each assistance law, through the whole controller
-//! (sensing, GPR, fatigue, law, supervisor, force loop, simulated actuator): issue 6, "How it
-//! is checked". The oracle is the simulator's truth (the cable tension it simulates) and the
+//! (sensing, GPR, fatigue, law, supervisor, force loop, simulated actuator). The oracle is the simulator's truth (the cable tension it simulates) and the
 //! laws' definitions (F = f_min; F = 0.15 tau_kf / L_a); MFAC against constant follows the
 //! trend of Fig. 7 of the paper (less assistance early, more once fatigued).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -9,7 +8,7 @@ mod controller_support;
 
 use controller_support::{Tick, config_text, controller, run_until, t};
 use exo_core::knee::MomentArm;
-use exo_runtime::record::SupervisorCode;
+use exo_record::SupervisorCode;
 
 fn run(law: &str, seconds: f64) -> Vec<Tick> {
     let text = match law {

@@ -1,4 +1,4 @@
-//! Replay (issue 6, item 6): the raw sensor readings of a recorded run, fed through the same
+//! Replay: the raw sensor readings of a recorded run, fed through the same
 //! control tick, reproduce the recorded outputs bit for bit (timing fields aside), from memory
 //! and from the MCAP log, NaN and infinite readings included; with other settings the same
 //! readings give other outputs.
@@ -10,9 +10,9 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 use controller_support::{config_text, controller, parse, repo, run_ticks};
-use exo_runtime::log::{LogOptions, LogWriter, TickReader};
-use exo_runtime::record::{TickRecord, fault};
-use exo_runtime::replay::{Replay, replay_file, same_outputs};
+use exo_log::{LogOptions, LogWriter, TickReader};
+use exo_record::{TickRecord, fault};
+use exo_runtime::{Replay, replay_file, same_outputs};
 
 #[test]
 fn replaying_a_run_with_its_settings_reproduces_every_tick_exactly() {

@@ -1,4 +1,4 @@
-//! Crash safety of the device binary's log (issue 6, "How it is checked"): an `exo-controller`
+//! Crash safety of the device binary's log: an `exo-controller`
 //! running the simulated S1 at real-time pace is killed with SIGKILL mid-run; `exo log recover`
 //! turns its cut MCAP file into a valid one holding every tick from the start up to at most
 //! about one flush period (1 s) before the kill.
@@ -10,13 +10,13 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use controller_support::realtime_ipc_config;
-use exo_runtime::log::TickReader;
+use exo_log::TickReader;
 
 const PREFIX: &str = "exo-kill-test";
 
 #[test]
 fn a_controller_killed_mid_run_loses_at_most_about_one_second_of_log() {
-    if !exo_runtime::ipc::shared_memory_available() {
+    if !exo_ipc::shared_memory_available() {
         println!("skipped: /dev/shm is not available (the test reads the live tick time over iceoryx2)");
         return;
     }

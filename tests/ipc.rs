@@ -1,5 +1,5 @@
-//! The iceoryx2 round trip of issue 6 across processes: this test runs a synthetic controller
-//! (a thread ticking at 100 Hz through `exo_runtime::ipc::ControllerIpc`, applying commands the
+//! The iceoryx2 round trip across processes: this test runs a synthetic controller
+//! (a thread ticking at 100 Hz through `exo_ipc::ControllerIpc`, applying commands the
 //! way the runtime will) and drives the built `exo` binary against it: `exo monitor --once`
 //! receives the state, `exo cmd set-wr` changes w_r and the next sample shows it, out-of-range
 //! and NaN values are refused and change nothing, the law switches, estop stops and reset
@@ -13,11 +13,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use exo_runtime::ipc::{
-    AssistanceLaw, Command as IpcCommand, CommandLimits, ControllerIpc, LiveSettings, RefusalReason, Reply, ServiceNames,
+use exo_ipc::{
+    Command as IpcCommand, CommandLimits, ControllerIpc, LiveSettings, RefusalReason, Reply, ServiceNames,
     shared_memory_available,
 };
-use exo_runtime::record::{LawCode, SupervisorCode, TickRecord, fault};
+use exo_record::{LawCode, SupervisorCode, TickRecord, fault};
 
 const PREFIX: &str = "exo-test";
 
@@ -41,7 +41,7 @@ struct Controller {
 
 impl Controller {
     fn start(device: &str) -> Self {
-        exo_runtime::ipc::quiet_iceoryx2_logging();
+        exo_ipc::quiet_iceoryx2_logging();
         let names = ServiceNames::new(PREFIX, device).unwrap();
         let mut ipc = ControllerIpc::start(names, CommandLimits::new(0.0, 1.0, 0.3).unwrap()).unwrap();
         let stop = Arc::new(AtomicBool::new(false));
@@ -72,7 +72,7 @@ impl Controller {
                     }
                     IpcCommand::SetLaw(law) => {
                         record.law = law.code() as u8;
-                        if let AssistanceLaw::Constant { fraction } = law {
+                        if let exo_record::Law::Constant { fraction } = law {
                             settings.constant_fraction = fraction;
                         }
                         Reply::Accepted
@@ -193,7 +193,7 @@ fn estop_stops_and_reset_recovers_only_from_stopped() {
     let (code, out) = cmd(&device, &["estop"]);
     assert_eq!((code, out.trim()), (Some(0), "emergency stop: accepted"));
     let view = monitor_once(&device);
-    assert!(view.contains("supervisor  stopped  faults emergency-stop"), "{view}");
+    assert!(view.contains("supervisor  stopped  faults emergency_stop"), "{view}");
 
     let (code, out) = cmd(&device, &["reset"]);
     assert_eq!((code, out.trim()), (Some(0), "reset: accepted"));
@@ -206,7 +206,7 @@ fn without_a_controller_both_tools_time_out_with_exit_code_2() {
         return;
     }
     let device = device("absent");
-    exo_runtime::ipc::quiet_iceoryx2_logging();
+    exo_ipc::quiet_iceoryx2_logging();
     let started = Instant::now();
     let out = exo(&["monitor", "--once", "--prefix", PREFIX, "--device", &device, "--timeout", "0.3"]);
     let (stdout, stderr) = text(&out);

@@ -4,9 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use exo_runtime::config::Config;
-use exo_runtime::controller::{SimController, load_gpr};
-use exo_runtime::record::TickRecord;
+use exo_runtime::Config;
+use exo_runtime::{SimController, load_gpr};
+use exo_record::TickRecord;
 
 /// The repository root.
 pub fn repo() -> PathBuf {
@@ -31,7 +31,7 @@ pub fn config_text(replace: &[(&str, &str)], append: &str) -> String {
 }
 
 /// Parses `text` as a config file of `config/` (so the bundled model path resolves).
-pub fn parse(text: &str) -> Result<Config, exo_runtime::config::ConfigError> {
+pub fn parse(text: &str) -> Result<Config, exo_runtime::ConfigError> {
     Config::from_toml_str(text, &repo().join("config"))
 }
 

@@ -33,6 +33,11 @@
 //! - **Reference limit**: `F_ref` is clamped to `[0, force_max]` (a tendon only pulls; the
 //!   default 180 N is the paper's `F_max` of eq 26).
 //!
+//! The set-point velocity comes from [`TendonRateFeedforward`]: `v_ff = -L_a(theta) dtheta/dt`
+//! with `dtheta/dt` from the control ticks' knee angles, smoothed by a first-order low-pass of
+//! time constant [`FEEDFORWARD_SMOOTHING_S`] (30 ms: the 100 Hz differences of a noisy IMU
+//! angle would otherwise shake the cable).
+//!
 //! [`ForceController::step`] allocates nothing, never panics, and rejects non-finite inputs and a
 //! bad time step with an error naming the input, leaving the state untouched.
 
@@ -227,6 +232,45 @@ impl ForceController {
         self.integral = if saturated { position - s.kp * error } else { integral };
         self.started = true;
         Ok(ForceCommand { position, error, saturated })
+    }
+}
+
+/// Time constant of the knee-rate smoothing of [`TendonRateFeedforward`], s.
+pub const FEEDFORWARD_SMOOTHING_S: f64 = 0.03;
+
+/// The tendon path's rate as a set-point velocity for the force loop, `-L_a(theta) dtheta/dt`
+/// (eq 5), from knee flexion angles sampled every `period` seconds; the rate is the smoothed
+/// difference of successive angles. Allocation-free.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TendonRateFeedforward {
+    period: f64,
+    /// Knee flexion and its smoothed rate at the last sample.
+    last: Option<(f64, f64)>,
+}
+
+impl TendonRateFeedforward {
+    /// A feedforward sampled every `period` s (the control period).
+    pub fn new(period: f64) -> Self {
+        Self { period, last: None }
+    }
+
+    /// Forgets the history (no angle, or a gap in the samples): the next rate starts at 0.
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+
+    /// The set-point velocity, m/s, for the knee at `flexion` rad with the tendon's moment arm
+    /// `moment_arm` m there.
+    pub fn update(&mut self, flexion: f64, moment_arm: f64) -> f64 {
+        let rate = match self.last {
+            Some((previous, smoothed)) => {
+                let alpha = self.period / (self.period + FEEDFORWARD_SMOOTHING_S);
+                smoothed + alpha * ((flexion - previous) / self.period - smoothed)
+            }
+            None => 0.0,
+        };
+        self.last = Some((flexion, rate));
+        -moment_arm * rate
     }
 }
 

@@ -1,4 +1,4 @@
-//! Subject scaling (issue 2 item 6, de Leva 1996): the template reproduces itself, subject S1
+//! Subject scaling (de Leva 1996): the template reproduces itself, subject S1
 //! (1.89 m, 90 kg) against de Leva's tables and against a hand computation of G(0), the output
 //! round-trips through `LegModel`, scaling composes, and every bad input is an error.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]

@@ -6,7 +6,6 @@ use core::time::Duration;
 pub mod actuator;
 pub mod check;
 pub mod sensors;
-pub mod sim;
 mod stamped;
 
 pub use actuator::{ActuatorCommand, ActuatorState, CommandMode, FaultFlags, TendonActuator};

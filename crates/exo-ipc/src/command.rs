@@ -13,8 +13,8 @@ use core::fmt;
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use super::IpcError;
-use crate::record::LawCode;
+use crate::IpcError;
+use exo_record::{Law, LawCode};
 
 /// Command codes of [`CommandRequest::kind`]. Zero is no command, so zeroed memory is refused.
 pub mod kind {
@@ -25,7 +25,7 @@ pub mod kind {
     /// Set the MFAC suppression factor w_r (eq 29) to [`CommandRequest::value`](super::CommandRequest::value).
     pub const SET_SUPPRESSION: u32 = 3;
     /// Switch the assistance law to [`CommandRequest::law`](super::CommandRequest::law)
-    /// ([`LawCode`](crate::record::LawCode) as `u32`), a constant law's fraction in `value`.
+    /// ([`LawCode`](exo_record::LawCode) as `u32`), a constant law's fraction in `value`.
     pub const SET_LAW: u32 = 4;
 }
 
@@ -43,31 +43,6 @@ pub struct CommandRequest {
     pub value: f64,
 }
 
-/// The assistance law a [`Command::SetLaw`] switches to.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum AssistanceLaw {
-    /// Pretension only.
-    None,
-    /// A constant `fraction` of the knee torque (eq 30 with a fixed p), within [0, p_max].
-    Constant {
-        /// The assistance level p.
-        fraction: f64,
-    },
-    /// The muscle-fatigue-aware controller (eqs 19-30).
-    Mfac,
-}
-
-impl AssistanceLaw {
-    /// The record code of this law.
-    pub fn code(self) -> LawCode {
-        match self {
-            Self::None => LawCode::None,
-            Self::Constant { .. } => LawCode::Constant,
-            Self::Mfac => LawCode::Mfac,
-        }
-    }
-}
-
 /// A command that passed the value-range checks, for the runtime to apply between ticks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Command {
@@ -78,7 +53,7 @@ pub enum Command {
     /// Set the suppression factor w_r (eq 29), already within the device's bounds.
     SetSuppression(f64),
     /// Switch the assistance law, parameters already within bounds.
-    SetLaw(AssistanceLaw),
+    SetLaw(Law),
 }
 
 impl CommandRequest {
@@ -98,10 +73,10 @@ impl CommandRequest {
     }
 
     /// Switch the assistance law. Not checked here: the controller checks against its bounds.
-    pub fn set_law(law: AssistanceLaw) -> Self {
+    pub fn set_law(law: Law) -> Self {
         let value = match law {
-            AssistanceLaw::Constant { fraction } => fraction,
-            AssistanceLaw::None | AssistanceLaw::Mfac => 0.0,
+            Law::Constant { fraction } => fraction,
+            Law::None | Law::Mfac => 0.0,
         };
         Self { kind: kind::SET_LAW, law: law.code() as u32, value }
     }
@@ -117,12 +92,12 @@ impl CommandRequest {
                 Ok(Command::SetSuppression(self.value))
             }
             kind::SET_LAW => match self.law {
-                l if l == LawCode::None as u32 => Ok(Command::SetLaw(AssistanceLaw::None)),
+                l if l == LawCode::None as u32 => Ok(Command::SetLaw(Law::None)),
                 l if l == LawCode::Constant as u32 => {
                     in_range(self.value, 0.0, limits.p_max)?;
-                    Ok(Command::SetLaw(AssistanceLaw::Constant { fraction: self.value }))
+                    Ok(Command::SetLaw(Law::Constant { fraction: self.value }))
                 }
-                l if l == LawCode::Mfac as u32 => Ok(Command::SetLaw(AssistanceLaw::Mfac)),
+                l if l == LawCode::Mfac as u32 => Ok(Command::SetLaw(Law::Mfac)),
                 other => Err(Refusal { reason: RefusalReason::UnknownLaw, value: f64::from(other), lower: 0.0, upper: 0.0 }),
             },
             other => Err(Refusal { reason: RefusalReason::UnknownCommand, value: f64::from(other), lower: 0.0, upper: 0.0 }),
@@ -369,7 +344,7 @@ mod tests {
         assert_eq!(CommandRequest::reset().validate(&l), Ok(Command::Reset));
         assert_eq!(CommandRequest::set_suppression(0.1).validate(&l), Ok(Command::SetSuppression(0.1)));
         assert_eq!(CommandRequest::set_suppression(0.9).validate(&l), Ok(Command::SetSuppression(0.9)));
-        for law in [AssistanceLaw::None, AssistanceLaw::Mfac, AssistanceLaw::Constant { fraction: 0.0 }, AssistanceLaw::Constant { fraction: 0.3 }] {
+        for law in [Law::None, Law::Mfac, Law::Constant { fraction: 0.0 }, Law::Constant { fraction: 0.3 }] {
             assert_eq!(CommandRequest::set_law(law).validate(&l), Ok(Command::SetLaw(law)));
         }
     }
@@ -399,10 +374,10 @@ mod tests {
     fn constant_fraction_outside_zero_to_p_max_is_refused() {
         let l = limits();
         for f in [-0.01, 0.31, 1.0] {
-            let r = CommandRequest::set_law(AssistanceLaw::Constant { fraction: f }).validate(&l).unwrap_err();
+            let r = CommandRequest::set_law(Law::Constant { fraction: f }).validate(&l).unwrap_err();
             assert_eq!(r, Refusal { reason: RefusalReason::OutOfRange, value: f, lower: 0.0, upper: 0.3 });
         }
-        let r = CommandRequest::set_law(AssistanceLaw::Constant { fraction: f64::NAN }).validate(&l).unwrap_err();
+        let r = CommandRequest::set_law(Law::Constant { fraction: f64::NAN }).validate(&l).unwrap_err();
         assert_eq!(r.reason, RefusalReason::NotFinite);
     }
 

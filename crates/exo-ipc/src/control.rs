@@ -9,8 +9,8 @@ use iceoryx2::port::server::Server;
 use iceoryx2::prelude::{BackpressureStrategy, ipc};
 use iceoryx2::service::builder::request_response::RequestResponseOpenError;
 
-use super::command::{Command, CommandLimits, CommandReply, CommandRequest, Reply};
-use super::{IpcError, IpcNode, service_name};
+use crate::command::{Command, CommandLimits, CommandReply, CommandRequest, Reply};
+use crate::{IpcError, IpcNode, service_name};
 
 /// Hosts that may hold the command service open at once.
 pub const MAX_CLIENTS: usize = 8;

@@ -1,9 +1,11 @@
-//! Live state and commands over iceoryx2 shared memory (issue 6, item 5).
+#![doc = include_str!("../README.md")]
+
+//! Live state and commands over iceoryx2 shared memory.
 //!
 //! A running controller offers two iceoryx2 services per device, named by [`ServiceNames`]:
 //!
 //! - `<prefix>/<device>/state`, publish-subscribe: every 100 Hz tick the controller publishes
-//!   its [`TickRecord`](crate::record::TickRecord) as a zero-copy payload (loaned from the
+//!   its [`TickRecord`](exo_record::TickRecord) as a zero-copy payload (loaned from the
 //!   pre-allocated shared-memory segment and written in place), with the command-settable
 //!   [`LiveSettings`] (w_r of eq 29, the constant assistance fraction) as the sample's user
 //!   header. Safe overflow: a slow monitor loses its oldest samples, the publisher never waits.
@@ -32,7 +34,7 @@ use core::time::Duration;
 use iceoryx2::prelude::{NodeBuilder, NodeName, SignalHandlingMode, ipc};
 
 pub use command::{
-    AssistanceLaw, Command, CommandLimits, CommandReply, CommandRequest, Refusal, RefusalReason, Reply,
+    Command, CommandLimits, CommandReply, CommandRequest, Refusal, RefusalReason, Reply,
     STATUS_ACCEPTED, STATUS_REFUSED, kind,
 };
 pub use control::{

@@ -24,11 +24,11 @@ use std::thread::JoinHandle;
 
 use crossbeam_queue::ArrayQueue;
 
-use super::command::{Command, CommandLimits, CommandReply, CommandRequest, Reply};
-use super::control::{CommandServer, MAX_COMMANDS_PER_POLL, PendingCommand};
-use super::state::{LiveSettings, StatePublisher, StateSample};
-use super::{IpcError, IpcNode, ServiceNames};
-use crate::record::TickRecord;
+use crate::command::{Command, CommandLimits, CommandReply, CommandRequest, Reply};
+use crate::control::{CommandServer, MAX_COMMANDS_PER_POLL, PendingCommand};
+use crate::state::{LiveSettings, StatePublisher, StateSample};
+use crate::{IpcError, IpcNode, ServiceNames};
+use exo_record::TickRecord;
 
 /// How often the relay thread moves samples, requests and replies.
 pub const RELAY_PERIOD: Duration = Duration::from_millis(1);

@@ -8,8 +8,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{ZeroCopySend, ipc};
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 
-use super::{IpcError, IpcNode, service_name};
-use crate::record::TickRecord;
+use crate::{IpcError, IpcNode, service_name};
+use exo_record::TickRecord;
 
 /// Monitors (and other subscribers) one device's state service supports at once.
 pub const MAX_SUBSCRIBERS: usize = 8;

@@ -13,11 +13,11 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use exo_runtime::ipc::{
+use exo_ipc::{
     CommandClient, CommandLimits, CommandRequest, CommandServer, ControllerIpc, IpcNode, LiveSettings, Reply,
     ServiceNames, StatePublisher, StateSubscriber, shared_memory_available,
 };
-use exo_runtime::record::TickRecord;
+use exo_record::TickRecord;
 use exo_testkit::{allocations_in, count_allocations};
 
 #[global_allocator]
@@ -79,7 +79,7 @@ fn the_control_threads_ipc_calls_allocate_nothing() {
             while tick < TICKS || !host_done.load(Ordering::Acquire) {
                 record.tick = tick;
                 handled += ipc.poll(|command| {
-                    if let exo_runtime::ipc::Command::SetSuppression(v) = command {
+                    if let exo_ipc::Command::SetSuppression(v) = command {
                         w_r = v;
                     }
                     Reply::Accepted

@@ -9,12 +9,12 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use exo_runtime::ipc::{
-    AssistanceLaw, Command, CommandClient, CommandLimits, CommandRequest, CommandServer, ControllerIpc, IpcError,
+use exo_ipc::{
+    Command, CommandClient, CommandLimits, CommandRequest, CommandServer, ControllerIpc, IpcError,
     IpcNode, LiveSettings, Refusal, RefusalReason, Reply, ServiceNames, StatePublisher, StateSample, StateSubscriber,
     shared_memory_available,
 };
-use exo_runtime::record::{LawCode, SupervisorCode, TickRecord, fault};
+use exo_record::{Law, LawCode, SupervisorCode, TickRecord, fault};
 
 const WAIT: Duration = Duration::from_secs(5);
 
@@ -60,7 +60,7 @@ impl Plant {
             Command::SetSuppression(w_r) => self.settings.w_r = w_r,
             Command::SetLaw(law) => {
                 self.record.law = law.code() as u8;
-                if let AssistanceLaw::Constant { fraction } = law {
+                if let Law::Constant { fraction } = law {
                     self.settings.constant_fraction = fraction;
                 }
             }
@@ -170,7 +170,7 @@ fn set_w_r_is_applied_and_shows_in_the_next_sample() {
         panic!("NaN accepted")
     };
     assert_eq!(r.reason, RefusalReason::NotFinite);
-    let reply = client.send(CommandRequest::set_law(AssistanceLaw::Constant { fraction: 0.5 }), WAIT).unwrap();
+    let reply = client.send(CommandRequest::set_law(Law::Constant { fraction: 0.5 }), WAIT).unwrap();
     assert_eq!(reply, Reply::Refused(Refusal { reason: RefusalReason::OutOfRange, value: 0.5, lower: 0.0, upper: 0.3 }));
     let s = sample_after(&subscriber);
     assert_eq!(s.settings.w_r, 0.8);
@@ -179,7 +179,7 @@ fn set_w_r_is_applied_and_shows_in_the_next_sample() {
     assert_eq!((s.settings.commands_accepted, s.settings.commands_refused), (1, 3));
 
     // A law change within bounds.
-    let reply = client.send(CommandRequest::set_law(AssistanceLaw::Constant { fraction: 0.2 }), WAIT).unwrap();
+    let reply = client.send(CommandRequest::set_law(Law::Constant { fraction: 0.2 }), WAIT).unwrap();
     assert_eq!(reply, Reply::Accepted);
     let s = sample_after(&subscriber);
     assert_eq!((s.record.law, s.settings.constant_fraction), (LawCode::Constant as u8, 0.2));

@@ -6,21 +6,31 @@
 //! are SI and named in each field's description. JSON has no NaN or infinity: a non-finite
 //! number is written as `null` (Foxglove leaves a gap, a strict JSON Schema validator reports
 //! a non-number), and `/exo/sensors.non_finite` lists every such number of the tick with its
-//! exact bits, so [`super::TickReader`] restores it bit for bit. A log without `/exo/sensors`
+//! exact bits, so [`crate::TickReader`] restores it bit for bit. A log without `/exo/sensors`
 //! (written before `TickRecord` v3) reads `null` back as NaN.
 //!
 //! Every message of a tick carries its `tick` number; the writer writes the ten tick channels
-//! of one record one after the other, which is how [`super::TickReader`] reassembles them.
-//! `/exo/sensors` holds the raw readings of the tick, the inputs replay feeds to the tick again
-//! ([`crate::replay`]); the other inputs (wrenches, load cell, drive state) are in
-//! `/exo/wrenches` and `/exo/actuator`.
+//! of one record one after the other, which is how [`crate::TickReader`] reassembles them.
+//! `/exo/sensors` holds the raw readings of the tick, the inputs replay feeds to the tick again;
+//! the other inputs (wrenches, load cell, drive state) are in `/exo/wrenches` and
+//! `/exo/actuator`.
+//!
+//! What the tick channels hold comes from exo-record's field table
+//! ([`TickRecord::FIELDS`]): each field's channel, position in the message, JSON key, shape
+//! ([`Shape`]) and description (its docs). This module turns the table into messages
+//! (the writer's encoder) and JSON Schemas ([`schema`]); [`crate::TickReader`] reads them back with it.
+//! Hand-written here are the shapes (a wrench as `{force, torque}`, the per-device readings of
+//! `/exo/sensors`, ...), `/exo/sensors.non_finite`, and the events, statistics and
+//! configuration channels, which are not tick fields.
 
 use serde::Serialize;
-use serde::ser::{SerializeMap, SerializeSeq, Serializer};
+use serde::ser::{Error as _, SerializeMap, SerializeSeq, Serializer};
 use serde_json::{Value, json};
 
-use super::event::{EventKind, EventRecord};
-use crate::record::{FLOAT_FIELDS, MAX_HORIZON, MAX_JOINTS, TickRecord, fault, sensor};
+use exo_record::{
+    Channel, DeviceStatus, EventKind, EventRecord, FLOAT_FIELDS, FaultBit, Field, Logged, MAX_JOINTS, Reading, Shape,
+    SupervisorCode, TickRecord, Values, fault, sensor,
+};
 
 /// MCAP header profile of exo logs.
 pub const PROFILE: &str = "exo";
@@ -54,61 +64,61 @@ pub struct ChannelSpec {
 
 /// Joint positions (eq 1) by joint name, and gravity in the thigh frame.
 pub const JOINTS: ChannelSpec = ChannelSpec {
-    topic: "/exo/joints",
+    topic: Channel::Joints.topic(),
     schema_name: "exo.Joints",
     description: "Joint positions of the leg model (eq 1) by joint name, rad, and gravity in the thigh frame, m/s^2",
 };
 /// The two shoe wrenches (eq 2).
 pub const WRENCHES: ChannelSpec = ChannelSpec {
-    topic: "/exo/wrenches",
+    topic: Channel::Wrenches.topic(),
     schema_name: "exo.Wrenches",
     description: "Wrenches on the front and rear of the shoe in their sensor frames (eq 2): force N, torque N m",
 };
 /// Knee angle and torques (eqs 3-6).
 pub const KNEE: ChannelSpec = ChannelSpec {
-    topic: "/exo/knee",
+    topic: Channel::Knee.topic(),
     schema_name: "exo.Knee",
     description: "Knee flexion, rad, and torques, N m: tau_kf (eq 3), tau_d (eq 6), tau_hat (eq 4)",
 };
 /// Estimated activation and its confidence (eq 18).
 pub const ACTIVATION: ChannelSpec = ChannelSpec {
-    topic: "/exo/activation",
+    topic: Channel::Activation.topic(),
     schema_name: "exo.Activation",
     description: "Estimated muscle activation E (GPR mean clamped to [0, 1], eq 18), raw mean and predictive std",
 };
 /// Fatigue state (eq 8).
 pub const FATIGUE: ChannelSpec = ChannelSpec {
-    topic: "/exo/fatigue",
+    topic: Channel::Fatigue.topic(),
     schema_name: "exo.Fatigue",
     description: "Fatigue index V (eq 8) and the branch in use",
 };
 /// The assistance law's plan and solver statistics (eqs 19-30).
 pub const MFAC: ChannelSpec = ChannelSpec {
-    topic: "/exo/mfac",
+    topic: Channel::Mfac.topic(),
     schema_name: "exo.Mfac",
     description: "Assistance law and MFAC plan over the horizon (eqs 19-30), solver status, path, work, time and cost",
 };
 /// The force loop and motor.
 pub const ACTUATOR: ChannelSpec = ChannelSpec {
-    topic: "/exo/actuator",
+    topic: Channel::Actuator.topic(),
     schema_name: "exo.Actuator",
     description: "Force reference and measured cable tension, N; motor state; electrical power, W; actuator fault flags",
 };
 /// Supervisor state and faults.
 pub const SUPERVISOR: ChannelSpec = ChannelSpec {
-    topic: "/exo/supervisor",
+    topic: Channel::Supervisor.topic(),
     schema_name: "exo.Supervisor",
     description: "Safety supervisor state and fault bits with their names",
 };
 /// Loop timing and log drops.
 pub const TIMING: ChannelSpec = ChannelSpec {
-    topic: "/exo/timing",
+    topic: Channel::Timing.topic(),
     schema_name: "exo.Timing",
     description: "Control-loop wake-up latency and compute time, s; overruns and dropped log records since start-up",
 };
 /// The raw sensor readings of the tick, the inputs of eq 1 and of replay.
 pub const SENSORS: ChannelSpec = ChannelSpec {
-    topic: "/exo/sensors",
+    topic: Channel::Sensors.topic(),
     schema_name: "exo.Sensors",
     description: "Raw readings: IMU Euler angles, deg; reading timestamps, ns, and device statuses; outside request; force-loop \
                   faults; exact bits of the tick's non-finite numbers",
@@ -129,7 +139,8 @@ pub const LOG_STATS: ChannelSpec = ChannelSpec {
 pub const CONFIG: ChannelSpec =
     ChannelSpec { topic: "/exo/config", schema_name: "exo.Config", description: "Configuration snapshot at start, as text" };
 
-/// The channels every tick writes, in the order they are written.
+/// The channels every tick writes, in the order they are written: `TICK_CHANNELS[i]` is the
+/// channel of [`Channel::ALL`]`[i]`.
 pub const TICK_CHANNELS: [ChannelSpec; 10] =
     [JOINTS, WRENCHES, KNEE, ACTIVATION, FATIGUE, MFAC, ACTUATOR, SUPERVISOR, TIMING, SENSORS];
 /// Tick channels a readable log may lack: logs written before `TickRecord` v3 have no
@@ -138,100 +149,73 @@ pub const OPTIONAL_TICK_CHANNELS: [ChannelSpec; 1] = [SENSORS];
 /// Every channel of an exo log.
 pub const ALL_CHANNELS: [ChannelSpec; 13] =
     [JOINTS, WRENCHES, KNEE, ACTIVATION, FATIGUE, MFAC, ACTUATOR, SUPERVISOR, TIMING, SENSORS, EVENTS, LOG_STATS, CONFIG];
-/// Names of the four IMUs in `/exo/sensors.imu`, in layout order ([`sensor::IMU0`] onwards).
-pub const IMU_NAMES: [&str; 4] = ["thigh", "calf", "rear_shoe", "front_shoe"];
+/// The name the log writes for a code that has none.
+pub const UNKNOWN: &str = "unknown";
+/// The key of `/exo/sensors` listing the tick's non-finite numbers with their bits.
+pub const NON_FINITE_KEY: &str = "non_finite";
+/// The channel holding [`NON_FINITE_KEY`].
+pub const NON_FINITE_CHANNEL: Channel = Channel::Sensors;
+/// The keys of a [`Shape::Vec3`], in order.
+pub(crate) const AXES: [&str; 3] = ["x", "y", "z"];
+/// The parts of a [`Shape::Wrench`] (a [`Shape::Vec3`] each): key, first element, description.
+pub(crate) const WRENCH_PARTS: [(&str, usize, &str); 2] = [("force", 0, "force, N"), ("torque", 3, "torque, N m")];
 
-/// Names of the supervisor fault bits ([`fault`]), bit by bit.
-pub const FAULT_NAMES: [(u32, &str); 8] = [
-    (fault::STALE_SENSOR, "stale_sensor"),
-    (fault::IMPLAUSIBLE_SENSOR, "implausible_sensor"),
-    (fault::OUTSIDE_TRAINING_DATA, "outside_training_data"),
-    (fault::SOLVER, "solver"),
-    (fault::ACTUATOR, "actuator"),
-    (fault::EMERGENCY_STOP, "emergency_stop"),
-    (fault::SENSOR_LOST, "sensor_lost"),
-    (fault::OVERRUN, "overrun"),
-];
+/// The tick channel of `spec`, if it is one.
+pub fn tick_channel(spec: &ChannelSpec) -> Option<Channel> {
+    Channel::ALL.into_iter().find(|c| c.topic() == spec.topic)
+}
 
-/// Name of a supervisor state code ([`crate::record::SupervisorCode`]).
-pub fn supervisor_name(code: u8) -> &'static str {
-    match code {
-        0 => "startup",
-        1 => "calibrating",
-        2 => "assisting",
-        3 => "fault",
-        4 => "stopped",
-        _ => "unknown",
+/// The field every tick message carries first (the tick counter), with its key.
+pub(crate) fn tick_field() -> Option<(&'static Field, &'static str)> {
+    TickRecord::FIELDS.iter().find_map(|f| match f.logged {
+        Logged::EveryChannel { key } => Some((f, key)),
+        _ => None,
+    })
+}
+
+/// How many entries of field `f` the log writes for `r`: a counted field up to its count (at
+/// most its length), every other field whole.
+pub(crate) fn logged_len(f: &Field, r: &TickRecord) -> usize {
+    match f.placement().map(|p| &p.shape) {
+        Some(Shape::ByJointName { count } | Shape::First { count }) => (count.get)(r).min(f.len),
+        _ => f.len,
     }
 }
 
-/// Name of an assistance-law code ([`crate::record::LawCode`]).
-pub fn law_name(code: u8) -> &'static str {
-    match code {
-        0 => "none",
-        1 => "constant",
-        2 => "mfac",
-        _ => "unknown",
+/// The `f64`s of a field (empty for an integer field, which the table check rules out where
+/// a shape wants numbers).
+pub(crate) fn floats<'a>(values: &Values<'a>) -> &'a [f64] {
+    match *values {
+        Values::F64(v) => v,
+        _ => &[],
     }
 }
 
-/// Name of a solver-path code ([`crate::record::SolverPathCode`]).
-pub fn solver_path_name(code: u8) -> &'static str {
-    match code {
-        0 => "none",
-        1 => "fallback",
-        2 => "warm",
-        3 => "active_set",
-        4 => "clarabel",
-        _ => "unknown",
-    }
+/// The name of `code` among `names` (by code), or [`UNKNOWN`].
+fn code_name(names: &[&'static str], code: u64) -> &'static str {
+    usize::try_from(code).ok().and_then(|c| names.get(c)).copied().unwrap_or(UNKNOWN)
 }
 
-/// Name of an outside-request code ([`TickRecord::request`]).
-pub fn request_name(code: u8) -> &'static str {
-    match code {
-        0 => "none",
-        1 => "emergency_stop",
-        2 => "stop",
-        3 => "reset",
-        _ => "unknown",
-    }
+/// `0 startup, 1 calibrating, ...`.
+fn code_list(names: &[&str]) -> String {
+    names.iter().enumerate().map(|(code, name)| format!("{code} {name}")).collect::<Vec<_>>().join(", ")
 }
 
-/// Name of a fatigue-mode code ([`crate::record::FatigueModeCode`]).
-pub fn fatigue_mode_name(code: u8) -> &'static str {
-    match code {
-        0 => "recovery",
-        1 => "fatigue",
-        _ => "unknown",
-    }
-}
-
-/// Name of one fault bit; bits without a name are `bit_N`.
-fn fault_bit_name(bit: u32) -> Option<&'static str> {
-    FAULT_NAMES.iter().find(|(b, _)| *b == bit).map(|(_, n)| *n)
-}
-
-/// The names of the bits set in `bits`, serialized as a JSON array without collecting them.
+/// The names of the bits set in a fault word ([`fault::names`]), serialized as a JSON array
+/// without collecting them.
 struct FaultNames(u32);
 
 impl Serialize for FaultNames {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut seq = s.serialize_seq(Some(self.0.count_ones() as usize))?;
-        for i in 0..32 {
-            let bit = 1u32 << i;
-            if self.0 & bit != 0 {
-                match fault_bit_name(bit) {
-                    Some(name) => seq.serialize_element(name)?,
-                    None => seq.serialize_element(&format!("bit_{i}"))?,
-                }
-            }
+        for name in fault::names(self.0) {
+            seq.serialize_element(name)?;
         }
         seq.end()
     }
 }
 
-/// Joint positions as an object keyed by joint name, in model order.
+/// Values by joint name, in model order.
 struct Named<'a> {
     names: &'a [String],
     values: &'a [f64],
@@ -239,7 +223,7 @@ struct Named<'a> {
 
 impl Serialize for Named<'_> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let mut map = s.serialize_map(Some(self.values.len()))?;
+        let mut map = s.serialize_map(Some(self.values.len().min(self.names.len())))?;
         for (name, value) in self.names.iter().zip(self.values) {
             map.serialize_entry(name, value)?;
         }
@@ -247,86 +231,160 @@ impl Serialize for Named<'_> {
     }
 }
 
-#[derive(Serialize)]
-struct Vec3 {
-    x: f64,
-    y: f64,
-    z: f64,
-}
+/// A [`Shape::Vec3`]: `{x, y, z}`.
+struct Vec3<'a>(&'a [f64]);
 
-impl Vec3 {
-    fn from_slice(v: &[f64]) -> Self {
-        Self { x: v[0], y: v[1], z: v[2] }
-    }
-}
-
-#[derive(Serialize)]
-struct Wrench {
-    force: Vec3,
-    torque: Vec3,
-}
-
-impl Wrench {
-    fn from_array(w: &[f64; 6]) -> Self {
-        Self { force: Vec3::from_slice(&w[..3]), torque: Vec3::from_slice(&w[3..]) }
-    }
-}
-
-/// The four IMUs as an object keyed by [`IMU_NAMES`].
-struct Imus<'a>(&'a TickRecord);
-
-#[derive(Serialize)]
-struct ImuMsg {
-    yaw: f64,
-    pitch: f64,
-    roll: f64,
-    time_ns: u64,
-    status: u8,
-}
-
-impl Serialize for Imus<'_> {
+impl Serialize for Vec3<'_> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let r = self.0;
-        let mut map = s.serialize_map(Some(IMU_NAMES.len()))?;
-        for (k, name) in IMU_NAMES.iter().enumerate() {
-            let e = &r.imu_euler_deg[3 * k..3 * k + 3];
-            let imu = ImuMsg {
-                yaw: e[0],
-                pitch: e[1],
-                roll: e[2],
-                time_ns: r.sensor_time_ns[sensor::IMU0 + k],
-                status: r.sensor_status[sensor::IMU0 + k],
-            };
-            map.serialize_entry(name, &imu)?;
+        let mut map = s.serialize_map(Some(AXES.len()))?;
+        for (i, axis) in AXES.iter().enumerate() {
+            map.serialize_entry(axis, &self.0.get(i).copied().unwrap_or(f64::NAN))?;
         }
         map.end()
     }
 }
 
-#[derive(Serialize)]
-struct StampMsg {
-    time_ns: u64,
-    status: u8,
-}
+/// A [`Shape::Wrench`]: `{force: {x, y, z}, torque: {x, y, z}}`.
+struct Wrench<'a>(&'a [f64]);
 
-impl StampMsg {
-    fn of(r: &TickRecord, index: usize) -> Self {
-        Self { time_ns: r.sensor_time_ns[index], status: r.sensor_status[index] }
+impl Serialize for Wrench<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(WRENCH_PARTS.len()))?;
+        for (key, start, _) in WRENCH_PARTS {
+            map.serialize_entry(key, &Vec3(self.0.get(start..).unwrap_or_default()))?;
+        }
+        map.end()
     }
 }
 
-#[derive(Serialize)]
-struct StatusMsg {
-    status: u8,
+/// One value of a device's reading in `/exo/sensors`.
+#[derive(Clone, Copy)]
+pub(crate) struct ReadingEntry {
+    /// Its key in the device's object.
+    pub(crate) key: &'static str,
+    /// The field holding it, and the element.
+    pub(crate) field: &'static Field,
+    pub(crate) index: usize,
+    pub(crate) kind: Reading,
 }
 
-/// How many entries of `f64` field `name` the log writes: `q` up to `n_joints`, the plans up
-/// to `horizon`, every other field whole.
-fn logged_len(name: &str, len: usize, r: &TickRecord) -> usize {
-    match name {
-        "q" => (r.n_joints as usize).min(len),
-        "plan_p" | "plan_force" | "plan_fatigue" => (r.horizon as usize).min(len),
-        _ => len,
+/// A top-level key of the readings: the IMUs grouped under one key, or one device.
+#[derive(Clone)]
+pub(crate) struct ReadingGroup {
+    pub(crate) key: &'static str,
+    /// Devices ([`sensor`] indices).
+    pub(crate) devices: std::ops::Range<usize>,
+    /// The devices' objects are keyed by [`sensor::KEYS`] inside `key` (the IMUs), else the one
+    /// device's object is `key`'s value.
+    pub(crate) nested: bool,
+}
+
+/// The [`Shape::Readings`] fields of a channel, which together make its per-device objects.
+#[derive(Clone, Copy, Default)]
+pub(crate) struct Readings {
+    angles: Option<&'static Field>,
+    times: Option<&'static Field>,
+    statuses: Option<&'static Field>,
+}
+
+fn is_imu(device: usize) -> bool {
+    (sensor::IMU0..sensor::IMU0 + sensor::IMUS).contains(&device)
+}
+
+impl Readings {
+    pub(crate) fn of(channel: Channel) -> Self {
+        let mut readings = Self::default();
+        for f in channel.fields() {
+            if let Some(Shape::Readings(kind)) = f.placement().map(|p| p.shape) {
+                let slot = match kind {
+                    Reading::Angles => &mut readings.angles,
+                    Reading::Times => &mut readings.times,
+                    Reading::Statuses => &mut readings.statuses,
+                };
+                slot.get_or_insert(f);
+            }
+        }
+        readings
+    }
+
+    fn key_of(field: &Field) -> &'static str {
+        field.placement().map_or("", |p| p.key)
+    }
+
+    /// The values of `device`, in the order its object lists them.
+    pub(crate) fn entries(&self, device: usize) -> impl Iterator<Item = ReadingEntry> + use<> {
+        let angles = self.angles.filter(|_| is_imu(device)).into_iter().flat_map(move |field| {
+            sensor::EULER_KEYS.iter().enumerate().map(move |(j, &key)| ReadingEntry {
+                key,
+                field,
+                index: sensor::EULER_KEYS.len() * (device - sensor::IMU0) + j,
+                kind: Reading::Angles,
+            })
+        });
+        let one = |field: Option<&'static Field>, kind| {
+            field.filter(|f| device < f.len).map(|field| ReadingEntry { key: Self::key_of(field), field, index: device, kind })
+        };
+        angles.chain(one(self.times, Reading::Times)).chain(one(self.statuses, Reading::Statuses))
+    }
+
+    /// The top-level keys, in message order, of the devices that have values.
+    pub(crate) fn groups(&self) -> impl Iterator<Item = ReadingGroup> + use<> {
+        let this = *self;
+        let imu_key = self.angles.map_or("imu", Self::key_of);
+        (0..sensor::KEYS.len())
+            .filter_map(move |device| {
+                if !is_imu(device) {
+                    Some(ReadingGroup { key: sensor::KEYS[device], devices: device..device + 1, nested: false })
+                } else if device == sensor::IMU0 {
+                    Some(ReadingGroup { key: imu_key, devices: sensor::IMU0..sensor::IMU0 + sensor::IMUS, nested: true })
+                } else {
+                    None
+                }
+            })
+            .filter(move |g| g.devices.clone().any(|d| this.entries(d).next().is_some()))
+    }
+}
+
+/// One device's object in `/exo/sensors`.
+struct DeviceMsg<'a> {
+    readings: Readings,
+    device: usize,
+    r: &'a TickRecord,
+}
+
+impl Serialize for DeviceMsg<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(None)?;
+        for e in self.readings.entries(self.device) {
+            let values = (e.field.get)(self.r);
+            match e.kind {
+                Reading::Angles => map.serialize_entry(e.key, &values.float(e.index).unwrap_or(f64::NAN))?,
+                Reading::Times | Reading::Statuses => map.serialize_entry(e.key, &values.integer(e.index).unwrap_or(0))?,
+            }
+        }
+        map.end()
+    }
+}
+
+/// A top-level key of the readings: the IMU objects by key, or one device's object.
+struct GroupMsg<'a> {
+    readings: Readings,
+    group: ReadingGroup,
+    r: &'a TickRecord,
+}
+
+impl Serialize for GroupMsg<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let device = |device| DeviceMsg { readings: self.readings, device, r: self.r };
+        if self.group.nested {
+            let mut map = s.serialize_map(None)?;
+            for d in self.group.devices.clone() {
+                map.serialize_entry(sensor::KEYS[d], &device(d))?;
+            }
+            map.end()
+        } else {
+            device(self.group.devices.start).serialize(s)
+        }
     }
 }
 
@@ -356,10 +414,11 @@ impl Serialize for NonFinite<'_> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let r = self.0;
         let mut seq = s.serialize_seq(None)?;
-        for (name, values) in FLOAT_FIELDS.iter().zip(r.floats()) {
-            for (index, &x) in values[..logged_len(name, values.len(), r)].iter().enumerate() {
+        for f in TickRecord::FIELDS.iter().filter(|f| f.placement().is_some()) {
+            let values = (f.get)(r);
+            for (index, &x) in floats(&values).iter().take(logged_len(f, r)).enumerate() {
                 if !x.is_finite() {
-                    seq.serialize_element(&NonFiniteEntry { field: name, index, value: non_finite_name(x), bits: x.to_bits() })?;
+                    seq.serialize_element(&NonFiniteEntry { field: f.name, index, value: non_finite_name(x), bits: x.to_bits() })?;
                 }
             }
         }
@@ -367,109 +426,66 @@ impl Serialize for NonFinite<'_> {
     }
 }
 
-#[derive(Serialize)]
-struct SensorsMsg<'a> {
-    tick: u64,
-    imu: Imus<'a>,
-    wrench_front: StampMsg,
-    wrench_rear: StampMsg,
-    load_cell: StampMsg,
-    actuator: StatusMsg,
-    request: &'static str,
-    request_code: u8,
-    force_loop_faults: u32,
-    force_loop_fault_names: FaultNames,
-    non_finite: NonFinite<'a>,
+/// The message of one tick channel, its fields in table order.
+struct TickMessage<'a> {
+    channel: Channel,
+    r: &'a TickRecord,
+    joint_names: &'a [String],
 }
 
-#[derive(Serialize)]
-struct JointsMsg<'a> {
-    tick: u64,
-    n_joints: u32,
-    q: Named<'a>,
-    gravity_base: Vec3,
-}
-
-#[derive(Serialize)]
-struct WrenchesMsg {
-    tick: u64,
-    front: Wrench,
-    rear: Wrench,
-}
-
-#[derive(Serialize)]
-struct KneeMsg {
-    tick: u64,
-    flexion: f64,
-    tau_kf: f64,
-    tau_d: f64,
-    tau_hat: f64,
-}
-
-#[derive(Serialize)]
-struct ActivationMsg {
-    tick: u64,
-    #[serde(rename = "E")]
-    e: f64,
-    mean: f64,
-    std: f64,
-}
-
-#[derive(Serialize)]
-struct FatigueMsg {
-    tick: u64,
-    #[serde(rename = "V")]
-    v: f64,
-    mode: &'static str,
-    mode_code: u8,
-}
-
-#[derive(Serialize)]
-struct MfacMsg<'a> {
-    tick: u64,
-    law: &'static str,
-    law_code: u8,
-    status: u8,
-    path: &'static str,
-    path_code: u8,
-    iterations: u32,
-    time: f64,
-    cost: f64,
-    horizon: u32,
-    plan_p: &'a [f64],
-    plan_force: &'a [f64],
-    plan_fatigue: &'a [f64],
-}
-
-#[derive(Serialize)]
-struct ActuatorMsg {
-    tick: u64,
-    force_ref: f64,
-    force_measured: f64,
-    motor_position: f64,
-    motor_velocity: f64,
-    motor_current: f64,
-    power: f64,
-    faults: u32,
-}
-
-#[derive(Serialize)]
-struct SupervisorMsg {
-    tick: u64,
-    state: &'static str,
-    state_code: u8,
-    faults: u32,
-    fault_names: FaultNames,
-}
-
-#[derive(Serialize)]
-struct TimingMsg {
-    tick: u64,
-    wake_latency: f64,
-    compute_time: f64,
-    overruns: u64,
-    dropped_records: u64,
-    force_overruns: u64,
+impl Serialize for TickMessage<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let r = self.r;
+        let mut map = s.serialize_map(None)?;
+        if let Some((f, key)) = tick_field() {
+            map.serialize_entry(key, &(f.get)(r).integer(0).unwrap_or(0))?;
+        }
+        let mut readings_written = false;
+        for f in self.channel.fields() {
+            let Some(p) = f.placement() else { continue };
+            let values = (f.get)(r);
+            match p.shape {
+                Shape::Number => map.serialize_entry(p.key, &values.float(0).unwrap_or(f64::NAN))?,
+                Shape::Integer => map.serialize_entry(p.key, &values.integer(0).unwrap_or(0))?,
+                Shape::Count { max } => {
+                    map.serialize_entry(p.key, &values.integer(0).unwrap_or(0).min(u64::try_from(max).unwrap_or(u64::MAX)))?;
+                }
+                Shape::Vec3 => map.serialize_entry(p.key, &Vec3(floats(&values)))?,
+                Shape::Wrench => map.serialize_entry(p.key, &Wrench(floats(&values)))?,
+                Shape::ByJointName { .. } => {
+                    let n = logged_len(f, r);
+                    let named = Named {
+                        names: self.joint_names.get(..n).unwrap_or(self.joint_names),
+                        values: floats(&values).get(..n).unwrap_or_default(),
+                    };
+                    map.serialize_entry(p.key, &named)?;
+                }
+                Shape::First { .. } => map.serialize_entry(p.key, floats(&values).get(..logged_len(f, r)).unwrap_or_default())?,
+                Shape::Code { code_key, names } => {
+                    let code = values.integer(0).unwrap_or(0);
+                    map.serialize_entry(p.key, code_name(names, code))?;
+                    map.serialize_entry(code_key, &code)?;
+                }
+                Shape::Bits { names_key } => {
+                    let bits = values.integer(0).unwrap_or(0);
+                    map.serialize_entry(p.key, &bits)?;
+                    map.serialize_entry(names_key, &FaultNames(u32::try_from(bits).unwrap_or(u32::MAX)))?;
+                }
+                Shape::Readings(_) if !readings_written => {
+                    readings_written = true;
+                    let readings = Readings::of(self.channel);
+                    for group in readings.groups() {
+                        map.serialize_entry(group.key, &GroupMsg { readings, group: group.clone(), r })?;
+                    }
+                }
+                Shape::Readings(_) => {}
+            }
+        }
+        if self.channel == NON_FINITE_CHANNEL {
+            map.serialize_entry(NON_FINITE_KEY, &NonFinite(r))?;
+        }
+        map.end()
+    }
 }
 
 #[derive(Serialize)]
@@ -511,6 +527,10 @@ struct ConfigMsg<'a> {
     text: &'a str,
 }
 
+fn supervisor_name(code: u8) -> &'static str {
+    SupervisorCode::try_from(code).map_or(UNKNOWN, SupervisorCode::name)
+}
+
 /// Turns records into the JSON of each channel. Allocation happens here, on the writer thread.
 #[derive(Debug, Clone)]
 pub(crate) struct Encoder {
@@ -520,111 +540,15 @@ pub(crate) struct Encoder {
 
 impl Encoder {
     pub(crate) fn new(configured: &[String]) -> Self {
-        let joint_names = (0..MAX_JOINTS).map(|i| configured.get(i).cloned().unwrap_or_else(|| format!("q{i}"))).collect();
-        Self { joint_names }
+        Self { joint_names: joint_names(configured) }
     }
 
     /// Writes the message of tick channel `index` (into [`TICK_CHANNELS`]) for `r` into `out`.
     pub(crate) fn tick_message(&self, index: usize, r: &TickRecord, out: &mut Vec<u8>) -> serde_json::Result<()> {
         out.clear();
-        let tick = r.tick;
-        let n_joints = (r.n_joints as usize).min(MAX_JOINTS);
-        let horizon = (r.horizon as usize).min(MAX_HORIZON);
-        match index {
-            0 => serde_json::to_writer(
-                out,
-                &JointsMsg {
-                    tick,
-                    n_joints: n_joints as u32,
-                    q: Named { names: &self.joint_names[..n_joints], values: &r.q[..n_joints] },
-                    gravity_base: Vec3::from_slice(&r.gravity_base),
-                },
-            ),
-            1 => serde_json::to_writer(
-                out,
-                &WrenchesMsg { tick, front: Wrench::from_array(&r.wrench_front), rear: Wrench::from_array(&r.wrench_rear) },
-            ),
-            2 => serde_json::to_writer(
-                out,
-                &KneeMsg { tick, flexion: r.knee_flexion, tau_kf: r.tau_kf, tau_d: r.tau_d, tau_hat: r.tau_hat },
-            ),
-            3 => serde_json::to_writer(
-                out,
-                &ActivationMsg { tick, e: r.activation, mean: r.activation_mean, std: r.activation_std },
-            ),
-            4 => serde_json::to_writer(
-                out,
-                &FatigueMsg { tick, v: r.fatigue, mode: fatigue_mode_name(r.fatigue_mode), mode_code: r.fatigue_mode },
-            ),
-            5 => serde_json::to_writer(
-                out,
-                &MfacMsg {
-                    tick,
-                    law: law_name(r.law),
-                    law_code: r.law,
-                    status: r.solver_status,
-                    path: solver_path_name(r.solver_path),
-                    path_code: r.solver_path,
-                    iterations: r.solver_iterations,
-                    time: r.solver_time,
-                    cost: r.solver_cost,
-                    horizon: horizon as u32,
-                    plan_p: &r.plan_p[..horizon],
-                    plan_force: &r.plan_force[..horizon],
-                    plan_fatigue: &r.plan_fatigue[..horizon],
-                },
-            ),
-            6 => serde_json::to_writer(
-                out,
-                &ActuatorMsg {
-                    tick,
-                    force_ref: r.force_ref,
-                    force_measured: r.force_measured,
-                    motor_position: r.motor_position,
-                    motor_velocity: r.motor_velocity,
-                    motor_current: r.motor_current,
-                    power: r.power,
-                    faults: r.actuator_faults,
-                },
-            ),
-            7 => serde_json::to_writer(
-                out,
-                &SupervisorMsg {
-                    tick,
-                    state: supervisor_name(r.supervisor),
-                    state_code: r.supervisor,
-                    faults: r.faults,
-                    fault_names: FaultNames(r.faults),
-                },
-            ),
-            8 => serde_json::to_writer(
-                out,
-                &TimingMsg {
-                    tick,
-                    wake_latency: r.wake_latency,
-                    compute_time: r.compute_time,
-                    overruns: r.overruns,
-                    dropped_records: r.dropped_records,
-                    force_overruns: r.force_overruns,
-                },
-            ),
-            _ => serde_json::to_writer(
-                out,
-                &SensorsMsg {
-                    tick,
-                    imu: Imus(r),
-                    wrench_front: StampMsg::of(r, sensor::WRENCH_FRONT),
-                    wrench_rear: StampMsg::of(r, sensor::WRENCH_REAR),
-                    load_cell: StampMsg::of(r, sensor::LOAD_CELL),
-                    actuator: StatusMsg { status: r.sensor_status[sensor::ACTUATOR] },
-                    request: request_name(r.request),
-                    request_code: r.request,
-                    force_loop_faults: r.force_loop_faults,
-                    force_loop_fault_names: FaultNames(r.force_loop_faults),
-                    non_finite: NonFinite(r),
-                },
-            ),
-        }
+        let channel =
+            Channel::ALL.get(index).copied().ok_or_else(|| serde_json::Error::custom(format!("no tick channel {index}")))?;
+        serde_json::to_writer(out, &TickMessage { channel, r, joint_names: &self.joint_names })
     }
 
     pub(crate) fn event_message(&self, e: &EventRecord, out: &mut Vec<u8>) -> serde_json::Result<()> {
@@ -633,7 +557,7 @@ impl Encoder {
             out,
             &EventMsg {
                 tick: e.tick,
-                kind: e.event_kind().map_or("unknown", EventKind::name),
+                kind: e.event_kind().map_or(UNKNOWN, EventKind::name),
                 kind_code: e.kind,
                 message: e.message(),
                 from_state: supervisor_name(e.from_state),
@@ -657,6 +581,11 @@ impl Encoder {
     }
 }
 
+/// The name of every slot of `q`: the configured names, then `q<i>`.
+pub(crate) fn joint_names(configured: &[String]) -> Vec<String> {
+    (0..MAX_JOINTS).map(|i| configured.get(i).cloned().unwrap_or_else(|| format!("q{i}"))).collect()
+}
+
 fn number(description: &str) -> Value {
     json!({ "type": "number", "description": description })
 }
@@ -674,41 +603,26 @@ fn numbers(description: &str, max_items: usize) -> Value {
 }
 
 fn vec3(description: &str) -> Value {
-    object(description, &[("x", number("x component")), ("y", number("y component")), ("z", number("z component"))])
+    let axes: Vec<(&str, Value)> = AXES.iter().map(|a| (*a, number(&format!("{a} component")))).collect();
+    object(description, &axes)
 }
 
 fn wrench(description: &str) -> Value {
-    object(description, &[("force", vec3("force, N")), ("torque", vec3("torque, N m"))])
+    let parts: Vec<(&str, Value)> = WRENCH_PARTS.iter().map(|(key, _, what)| (*key, vec3(what))).collect();
+    object(description, &parts)
+}
+
+fn code_names(description: &str, names: &[&str]) -> Value {
+    let names: Vec<&str> = names.iter().copied().chain([UNKNOWN]).collect();
+    json!({ "type": "string", "enum": names, "description": description })
 }
 
 fn fault_names(description: &str) -> Value {
-    let names: Vec<&str> = FAULT_NAMES.iter().map(|(_, n)| *n).collect();
     json!({
         "type": "array",
-        "items": { "type": "string", "description": format!("one of {} or bit_<n>", names.join(", ")) },
+        "items": { "type": "string", "description": format!("one of {} or bit_<n>", FaultBit::NAMES.join(", ")) },
         "description": description,
     })
-}
-
-/// Timestamp and status of one reading.
-fn stamp(description: &str, with_angles: bool) -> Value {
-    let time = ("time_ns", integer("when the reading was sampled, ns on the device clock"));
-    let status = (
-        "status",
-        integer("0 answered; else the device error: 1 timeout, 2 disconnected, 3 out of range, 4 protocol, 5 bus off, 6 other"),
-    );
-    if with_angles {
-        object(
-            description,
-            &[("yaw", number("yaw, deg")), ("pitch", number("pitch, deg")), ("roll", number("roll, deg")), time, status],
-        )
-    } else {
-        object(description, &[time, status])
-    }
-}
-
-fn tick() -> (&'static str, Value) {
-    ("tick", integer("tick counter since start-up; the messages of one tick share it"))
 }
 
 /// An object schema with every property required and no others.
@@ -727,204 +641,142 @@ fn object(description: &str, properties: &[(&str, Value)]) -> Value {
     })
 }
 
+/// The first clause of a description (up to a colon or the end of the first sentence).
+fn first_clause(description: &str) -> &str {
+    let end = [": ", ". "].iter().filter_map(|sep| description.find(sep)).min().unwrap_or(description.len());
+    &description[..end]
+}
+
+/// The schema of one device's object in `/exo/sensors`.
+fn device_schema(readings: &Readings, device: usize) -> Value {
+    let mut parts: Vec<&str> = Vec::new();
+    let mut properties = Vec::new();
+    for e in readings.entries(device) {
+        let element = format!("{}[{}]", e.field.name, e.index);
+        let (part, schema) = match e.kind {
+            Reading::Angles => ("Euler angles", number(&format!("{}, deg ({element})", e.key))),
+            Reading::Times => ("timestamp", integer(&format!("{} ({element})", first_clause(&e.field.description())))),
+            Reading::Statuses => (
+                "status",
+                integer(&format!("{} ({element}): {}", first_clause(&e.field.description()), code_list(&DeviceStatus::NAMES))),
+            ),
+        };
+        if !parts.contains(&part) {
+            parts.push(part);
+        }
+        properties.push((e.key, schema));
+    }
+    object(&format!("{}: {}", sensor::NAMES[device], parts.join(", ")), &properties)
+}
+
+/// The top-level keys of a tick channel's message, in order, with their schemas.
+fn tick_properties(channel: Channel, joint_names: &[String]) -> Vec<(&'static str, Value)> {
+    let mut out = Vec::new();
+    if let Some((f, key)) = tick_field() {
+        out.push((key, integer(&format!("{}; the messages of one tick share it", f.description()))));
+    }
+    let mut readings_written = false;
+    for f in channel.fields() {
+        let Some(p) = f.placement() else { continue };
+        let description = f.description();
+        match p.shape {
+            Shape::Number => out.push((p.key, number(&description))),
+            Shape::Integer => out.push((p.key, integer(&description))),
+            Shape::Count { max } => {
+                out.push((p.key, json!({ "type": "integer", "minimum": 0, "maximum": max, "description": description })));
+            }
+            Shape::Vec3 => out.push((p.key, vec3(&description))),
+            Shape::Wrench => out.push((p.key, wrench(&description))),
+            Shape::ByJointName { count } => {
+                let names = crate::channels::joint_names(joint_names);
+                let listed = if joint_names.is_empty() { &names[..] } else { &names[..joint_names.len().min(names.len())] };
+                let mut q = serde_json::Map::new();
+                for (i, name) in listed.iter().enumerate() {
+                    q.insert(name.clone(), number(&format!("{}[{i}]", f.name)));
+                }
+                let description = format!("{description}; keyed by joint name, the first {} joints", count.field);
+                out.push((
+                    p.key,
+                    json!({
+                        "type": "object",
+                        "description": description,
+                        "properties": q,
+                        "additionalProperties": { "type": "number" },
+                    }),
+                ));
+            }
+            Shape::First { .. } => out.push((p.key, numbers(&description, f.len))),
+            Shape::Code { code_key, names } => {
+                out.push((p.key, code_names(&description, names)));
+                out.push((code_key, integer(&format!("{} as its code: {}", p.key, code_list(names)))));
+            }
+            Shape::Bits { names_key } => {
+                out.push((p.key, integer(&description)));
+                out.push((names_key, fault_names(&format!("names of the bits set in {}", p.key))));
+            }
+            Shape::Readings(_) if !readings_written => {
+                readings_written = true;
+                let readings = Readings::of(channel);
+                for group in readings.groups() {
+                    let schema = if group.nested {
+                        let devices: Vec<(&str, Value)> =
+                            group.devices.clone().map(|d| (sensor::KEYS[d], device_schema(&readings, d))).collect();
+                        let description = readings.angles.map_or_else(|| "IMUs".to_owned(), |f| f.description());
+                        object(&description, &devices)
+                    } else {
+                        device_schema(&readings, group.devices.start)
+                    };
+                    out.push((group.key, schema));
+                }
+            }
+            Shape::Readings(_) => {}
+        }
+    }
+    if channel == NON_FINITE_CHANNEL {
+        let entry = object(
+            "a non-finite number of this tick, written as null where it belongs",
+            &[
+                ("field", json!({ "type": "string", "enum": FLOAT_FIELDS, "description": "TickRecord field" })),
+                ("index", integer("element of the field (0 for a scalar)")),
+                ("value", json!({ "type": "string", "enum": ["NaN", "inf", "-inf"], "description": "what it is" })),
+                ("bits", integer("its IEEE 754 bits, as an unsigned 64-bit integer")),
+            ],
+        );
+        out.push((
+            NON_FINITE_KEY,
+            json!({
+                "type": "array",
+                "items": entry,
+                "description": "every non-finite number of the tick's messages (JSON has no NaN or infinity), with its bits",
+            }),
+        ));
+    }
+    out
+}
+
 /// The JSON Schema of a channel's messages. `joint_names` are the names `/exo/joints.q` uses
 /// (the first `n_joints` of them appear in each message).
 pub fn schema(spec: &ChannelSpec, joint_names: &[String]) -> Value {
-    let body = match spec.topic {
-        "/exo/joints" => {
-            let names = Encoder::new(joint_names).joint_names;
-            let listed = if joint_names.is_empty() { &names[..] } else { &names[..joint_names.len().min(MAX_JOINTS)] };
-            let mut q = serde_json::Map::new();
-            for name in listed {
-                q.insert(name.clone(), number("joint position, rad (prismatic joints: m)"));
-            }
-            object(
-                spec.description,
-                &[
-                    tick(),
-                    ("n_joints", integer("number of joints in q")),
-                    (
-                        "q",
-                        json!({
-                            "type": "object",
-                            "description": "joint positions by joint name, in model order (eq 1)",
-                            "properties": q,
-                            "additionalProperties": { "type": "number" },
-                        }),
-                    ),
-                    ("gravity_base", vec3("gravity in the thigh frame, m/s^2")),
-                ],
-            )
-        }
-        "/exo/wrenches" => object(
+    let body = if let Some(channel) = tick_channel(spec) {
+        object(spec.description, &tick_properties(channel, joint_names))
+    } else if spec.topic == EVENTS.topic {
+        object(
             spec.description,
             &[
-                tick(),
-                ("front", wrench("wrench on the front of the shoe, sensor frame")),
-                ("rear", wrench("wrench on the rear of the shoe, sensor frame")),
+                ("tick", integer(&tick_field().map_or_else(|| "tick".to_owned(), |(f, _)| f.description()))),
+                ("kind", code_names("what happened", &EventKind::NAMES)),
+                ("kind_code", integer(&format!("kind as its code: {}", code_list(&EventKind::NAMES)))),
+                ("message", string("short description")),
+                ("from_state", code_names("supervisor state before a transition", &SupervisorCode::NAMES)),
+                ("from_state_code", integer("from_state as its code")),
+                ("to_state", code_names("supervisor state after a transition (current state otherwise)", &SupervisorCode::NAMES)),
+                ("to_state_code", integer("to_state as its code")),
+                ("faults", integer("fault bits involved, 0 if none")),
+                ("fault_names", fault_names("names of the fault bits involved")),
             ],
-        ),
-        "/exo/knee" => object(
-            spec.description,
-            &[
-                tick(),
-                ("flexion", number("knee flexion angle, rad")),
-                ("tau_kf", number("total knee extension moment (eq 3), N m")),
-                ("tau_d", number("device torque F L_a (eq 6), N m")),
-                ("tau_hat", number("knee internal torque tau_kf - tau_d (eq 4), N m")),
-            ],
-        ),
-        "/exo/activation" => object(
-            spec.description,
-            &[
-                tick(),
-                ("E", number("activation fed to the fatigue model, GPR mean clamped to [0, 1] (eq 18)")),
-                ("mean", number("raw GPR mean before clamping")),
-                ("std", number("GPR predictive standard deviation (confidence of E)")),
-            ],
-        ),
-        "/exo/fatigue" => object(
-            spec.description,
-            &[
-                tick(),
-                ("V", number("fatigue index V in [0, 1) (eq 8)")),
-                (
-                    "mode",
-                    json!({ "type": "string", "enum": ["recovery", "fatigue", "unknown"], "description": "branch of eq 8: fatigue if E >= M_th" }),
-                ),
-                ("mode_code", integer("mode as its code: 0 recovery, 1 fatigue")),
-            ],
-        ),
-        "/exo/mfac" => object(
-            spec.description,
-            &[
-                tick(),
-                (
-                    "law",
-                    json!({ "type": "string", "enum": ["none", "constant", "mfac", "unknown"], "description": "assistance law that produced force_ref" }),
-                ),
-                ("law_code", integer("law as its code: 0 none, 1 constant, 2 mfac")),
-                ("status", integer("solver status code of the assistance law (0 when no solver ran)")),
-                (
-                    "path",
-                    json!({
-                        "type": "string",
-                        "enum": ["none", "fallback", "warm", "active_set", "clarabel", "unknown"],
-                        "description": "which MFAC solver path answered",
-                    }),
-                ),
-                ("path_code", integer("path as its code: 0 none (no solver ran), 1 fallback, 2 warm, 3 active_set, 4 clarabel")),
-                ("iterations", integer("solver work of this tick: Clarabel QP solves plus active-set iterations")),
-                ("time", number("solver wall time, s")),
-                ("cost", number("MFAC cost J of the returned plan (eq 26)")),
-                ("horizon", integer("valid entries of the plans")),
-                ("plan_p", numbers("planned assistance levels p over the horizon (eq 26)", MAX_HORIZON)),
-                ("plan_force", numbers("planned cable forces F over the horizon (eq 30), N", MAX_HORIZON)),
-                ("plan_fatigue", numbers("predicted fatigue V over the horizon (eqs 19-20)", MAX_HORIZON)),
-            ],
-        ),
-        "/exo/actuator" => object(
-            spec.description,
-            &[
-                tick(),
-                ("force_ref", number("force reference sent to the 1 kHz loop, N")),
-                ("force_measured", number("cable tension measured by the load cell, N")),
-                ("motor_position", number("motor (drum) position, rad")),
-                ("motor_velocity", number("motor velocity, rad/s")),
-                ("motor_current", number("motor current, A")),
-                ("power", number("electrical power drawn by the actuator, W")),
-                ("faults", integer("actuator fault flags (backend-defined bits, 0 = none)")),
-            ],
-        ),
-        "/exo/supervisor" => object(
-            spec.description,
-            &[
-                tick(),
-                (
-                    "state",
-                    json!({ "type": "string", "enum": ["startup", "calibrating", "assisting", "fault", "stopped", "unknown"], "description": "supervisor state" }),
-                ),
-                ("state_code", integer("state as its code: 0 startup .. 4 stopped")),
-                ("faults", integer("supervisor fault bits raised or latched")),
-                ("fault_names", fault_names("names of the set fault bits")),
-            ],
-        ),
-        "/exo/timing" => object(
-            spec.description,
-            &[
-                tick(),
-                ("wake_latency", number("wake-up latency of this tick (actual - scheduled start), s")),
-                ("compute_time", number("compute time of this tick, s")),
-                ("overruns", integer("control-loop overruns since start-up")),
-                ("dropped_records", integer("log records dropped (queue full) since start-up")),
-                ("force_overruns", integer("1 kHz force-loop overruns since start-up")),
-            ],
-        ),
-        "/exo/sensors" => {
-            let imus: Vec<(&str, Value)> =
-                IMU_NAMES.iter().map(|name| (*name, stamp(&format!("{name} IMU: Euler angles, timestamp, status"), true))).collect();
-            let non_finite = object(
-                "a non-finite number of this tick, written as null where it belongs",
-                &[
-                    ("field", json!({ "type": "string", "enum": FLOAT_FIELDS, "description": "TickRecord field" })),
-                    ("index", integer("element of the field (0 for a scalar)")),
-                    ("value", json!({ "type": "string", "enum": ["NaN", "inf", "-inf"], "description": "what it is" })),
-                    ("bits", integer("its IEEE 754 bits, as an unsigned 64-bit integer")),
-                ],
-            );
-            object(
-                spec.description,
-                &[
-                    tick(),
-                    ("imu", object("the four IMUs, the input of eq 1", &imus)),
-                    ("wrench_front", stamp("front FT sensor (its wrench is in /exo/wrenches)", false)),
-                    ("wrench_rear", stamp("rear FT sensor (its wrench is in /exo/wrenches)", false)),
-                    ("load_cell", stamp("load cell (its force is /exo/actuator.force_measured)", false)),
-                    (
-                        "actuator",
-                        object("the drive (its state is in /exo/actuator)", &[("status", integer("0 answered; else the device error code"))]),
-                    ),
-                    (
-                        "request",
-                        json!({
-                            "type": "string",
-                            "enum": ["none", "emergency_stop", "stop", "reset", "unknown"],
-                            "description": "outside request applied this tick",
-                        }),
-                    ),
-                    ("request_code", integer("request as its code: 0 none, 1 emergency stop, 2 stop, 3 reset")),
-                    ("force_loop_faults", integer("fault bits the 1 kHz force loop reported to this tick")),
-                    ("force_loop_fault_names", fault_names("names of the force loop's fault bits")),
-                    (
-                        "non_finite",
-                        json!({
-                            "type": "array",
-                            "items": non_finite,
-                            "description": "every non-finite number of the tick's messages (JSON has no NaN or infinity), with its bits",
-                        }),
-                    ),
-                ],
-            )
-        }
-        "/exo/events" => {
-            let kinds: Vec<&str> = EventKind::ALL.iter().map(|k| k.name()).chain(["unknown"]).collect();
-            object(
-                spec.description,
-                &[
-                    tick(),
-                    ("kind", json!({ "type": "string", "enum": kinds, "description": "what happened" })),
-                    ("kind_code", integer("kind as its code")),
-                    ("message", string("short description")),
-                    ("from_state", string("supervisor state before a transition")),
-                    ("from_state_code", integer("from_state as its code")),
-                    ("to_state", string("supervisor state after a transition (current state otherwise)")),
-                    ("to_state_code", integer("to_state as its code")),
-                    ("faults", integer("fault bits involved, 0 if none")),
-                    ("fault_names", fault_names("names of the fault bits involved")),
-                ],
-            )
-        }
-        "/exo/log" => object(
+        )
+    } else if spec.topic == LOG_STATS.topic {
+        object(
             spec.description,
             &[
                 ("records_pushed", integer("records offered to the queue since start-up, accepted or dropped")),
@@ -935,11 +787,9 @@ pub fn schema(spec: &ChannelSpec, joint_names: &[String]) -> Value {
                 ("queue_high_water", integer("most records seen waiting at once")),
                 ("flushes", integer("chunks closed and flushed so far")),
             ],
-        ),
-        _ => object(
-            spec.description,
-            &[("format", string("format of text (toml)")), ("text", string("the configuration file as loaded"))],
-        ),
+        )
+    } else {
+        object(spec.description, &[("format", string("format of text (toml)")), ("text", string("the configuration file as loaded"))])
     };
     let mut schema = json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -955,6 +805,7 @@ pub fn schema(spec: &ChannelSpec, joint_names: &[String]) -> Value {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+    use exo_record::{MAX_HORIZON, Placement};
 
     #[test]
     fn fault_names_list_every_set_bit() {
@@ -985,6 +836,7 @@ mod tests {
         enc.tick_message(5, &r, &mut out).unwrap();
         let v: Value = serde_json::from_slice(&out).unwrap();
         assert_eq!(v["plan_p"].as_array().unwrap().len(), MAX_HORIZON);
+        assert!(enc.tick_message(TICK_CHANNELS.len(), &r, &mut out).is_err());
     }
 
     #[test]
@@ -1001,6 +853,7 @@ mod tests {
         let v: Value = serde_json::from_slice(&out).unwrap();
         assert_eq!(v["imu"]["calf"], json!({ "yaw": 0.0, "pitch": null, "roll": -3.5, "time_ns": 42, "status": 0 }));
         assert_eq!(v["load_cell"], json!({ "time_ns": 0, "status": 2 }));
+        assert_eq!(v["actuator"], json!({ "status": 0 }));
         assert_eq!((&v["request"], &v["request_code"]), (&json!("emergency_stop"), &json!(1)));
         assert_eq!(v["force_loop_fault_names"], json!(["actuator"]));
         assert_eq!(
@@ -1010,6 +863,20 @@ mod tests {
                 { "field": "imu_euler_deg", "index": 4, "value": "NaN", "bits": f64::NAN.to_bits() },
             ])
         );
+        assert_eq!(v.as_object().unwrap().len(), 11, "tick, 5 devices, request and its code, force-loop faults and names, non_finite");
+    }
+
+    #[test]
+    fn codes_without_a_name_are_unknown() {
+        let r = TickRecord { supervisor: 200, law: 9, fatigue_mode: 7, solver_path: 99, request: 42, ..TickRecord::default() };
+        let enc = Encoder::new(&[]);
+        let mut out = Vec::new();
+        for (index, key) in [(4, "mode"), (5, "law"), (5, "path"), (7, "state"), (9, "request")] {
+            enc.tick_message(index, &r, &mut out).unwrap();
+            let v: Value = serde_json::from_slice(&out).unwrap();
+            assert_eq!(v[key], json!(UNKNOWN), "{key}");
+            assert!(v[format!("{key}_code")].as_u64().unwrap() > 6, "{key}");
+        }
     }
 
     #[test]
@@ -1037,5 +904,93 @@ mod tests {
             assert_eq!(s["type"], json!("object"));
             assert!(!s["required"].as_array().unwrap().is_empty(), "{}", spec.topic);
         }
+    }
+
+    #[test]
+    fn tick_channels_are_the_table_channels_in_order() {
+        for (spec, channel) in TICK_CHANNELS.iter().zip(Channel::ALL) {
+            assert_eq!((spec.topic, tick_channel(spec)), (channel.topic(), Some(channel)));
+        }
+        for spec in [EVENTS, LOG_STATS, CONFIG] {
+            assert_eq!(tick_channel(&spec), None);
+        }
+    }
+
+    /// The paths (keys from the message root) of every value field `f` puts in its message.
+    fn paths(f: &Field, r: &TickRecord, joint_names: &[String]) -> Vec<Vec<String>> {
+        let p = |keys: &[&str]| keys.iter().map(|k| (*k).to_owned()).collect::<Vec<_>>();
+        let Some(Placement { key, shape, channel, .. }) = f.placement() else {
+            return match f.logged {
+                Logged::EveryChannel { key } => vec![p(&[key])],
+                _ => vec![],
+            };
+        };
+        match *shape {
+            Shape::Number | Shape::Integer | Shape::Count { .. } | Shape::First { .. } => vec![p(&[key])],
+            Shape::Vec3 => AXES.iter().map(|a| p(&[key, a])).collect(),
+            Shape::Wrench => WRENCH_PARTS.iter().flat_map(|(part, _, _)| AXES.iter().map(move |a| p(&[key, part, a]))).collect(),
+            Shape::ByJointName { .. } => joint_names.iter().take(logged_len(f, r)).map(|n| p(&[key, n])).collect(),
+            Shape::Code { code_key, .. } => vec![p(&[key]), p(&[code_key])],
+            Shape::Bits { names_key } => vec![p(&[key]), p(&[names_key])],
+            Shape::Readings(_) => {
+                let readings = Readings::of(*channel);
+                let mut out = Vec::new();
+                for group in readings.groups() {
+                    for d in group.devices.clone() {
+                        for e in readings.entries(d).filter(|e| e.field.name == f.name) {
+                            out.push(if group.nested { p(&[group.key, sensor::KEYS[d], e.key]) } else { p(&[group.key, e.key]) });
+                        }
+                    }
+                }
+                out
+            }
+        }
+    }
+
+    #[test]
+    fn every_field_of_the_table_is_in_its_channels_message_and_schema() {
+        let names: Vec<String> = ["hip", "knee"].map(str::to_owned).to_vec();
+        let joint_names = joint_names(&names);
+        let r = TickRecord { n_joints: 2, horizon: 3, ..TickRecord::default() };
+        let enc = Encoder::new(&names);
+        let mut out = Vec::new();
+        let mut checked = 0;
+        for f in TickRecord::FIELDS {
+            let channels: Vec<Channel> = match (&f.logged, f.placement()) {
+                (_, Some(p)) => vec![p.channel],
+                (Logged::EveryChannel { .. }, _) => Channel::ALL.to_vec(),
+                _ => continue,
+            };
+            let paths = paths(f, &r, &joint_names);
+            assert!(!paths.is_empty(), "{} has no value in the log", f.name);
+            for channel in channels {
+                let index = channel as usize;
+                enc.tick_message(index, &r, &mut out).unwrap();
+                let message: Value = serde_json::from_slice(&out).unwrap();
+                let schema = schema(&TICK_CHANNELS[index], &names);
+                for path in &paths {
+                    let (mut m, mut s) = (&message, &schema);
+                    for key in path {
+                        let required = s["required"].as_array().is_some_and(|req| req.contains(&json!(key)));
+                        assert!(required || s["additionalProperties"].is_object(), "{}: {path:?} not required", f.name);
+                        m = &m[key.as_str()];
+                        s = if s["properties"][key.as_str()].is_object() { &s["properties"][key.as_str()] } else { &s["additionalProperties"] };
+                        assert!(!m.is_null(), "{}: {path:?} missing in {channel}", f.name);
+                        assert!(s.is_object(), "{}: {path:?} missing in the schema of {channel}", f.name);
+                    }
+                    if path.len() == 1 && f.placement().is_some() {
+                        let description = s["description"].as_str().unwrap_or_default();
+                        let own = f.description();
+                        assert!(
+                            description.contains(&own) || description.contains(f.placement().unwrap().key),
+                            "{}: the schema describes {path:?} as `{description}`",
+                            f.name
+                        );
+                    }
+                }
+            }
+            checked += 1;
+        }
+        assert_eq!(checked, TickRecord::FIELDS.len() - 2, "all but time_ns and reserved");
     }
 }

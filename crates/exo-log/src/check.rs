@@ -10,8 +10,8 @@ use mcap::records::{Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions, SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use serde_json::Value;
 
-use super::LogError;
-use super::channels::{CLOSE_METADATA, LOG_STATS, LogStats, MESSAGE_ENCODING, RECOVERY_METADATA, START_KEY};
+use crate::LogError;
+use crate::channels::{CLOSE_METADATA, LOG_STATS, LogStats, MESSAGE_ENCODING, RECOVERY_METADATA, START_KEY};
 
 /// One channel of a log.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -85,7 +85,7 @@ impl fmt::Display for LogInfo {
             self.library
         )?;
         match self.start_unix_ns {
-            Some(start) => writeln!(f, "start     {} (unix {start} ns)", super::format_unix_ns(start))?,
+            Some(start) => writeln!(f, "start     {} (unix {start} ns)", crate::format_unix_ns(start))?,
             None => writeln!(f, "start     unknown (no exo.session metadata)")?,
         }
         writeln!(f, "duration  {:.3} s, {} messages in {} chunks", self.duration_s(), self.messages, self.chunks)?;
@@ -224,7 +224,7 @@ fn read_record_at(file: &mut File, offset: u64, max_len: u64) -> std::io::Result
 
 /// What `exo log info` prints: channels, message counts, duration, schemas, metadata and the
 /// dropped-record count. Needs the summary section (a file cut off mid-write goes through
-/// [`super::recover`] first).
+/// [`crate::recover`] first).
 pub fn info(path: impl AsRef<Path>) -> Result<LogInfo, LogError> {
     let path = path.as_ref();
     let (mut file, size) = open(path)?;
@@ -387,7 +387,7 @@ pub fn check(path: impl AsRef<Path>) -> Result<CheckReport, LogError> {
         let event = match event {
             Ok(event) => event,
             Err(e) => {
-                let last = time_range.map_or("none".to_owned(), |(_, t)| super::format_unix_ns(t));
+                let last = time_range.map_or("none".to_owned(), |(_, t)| crate::format_unix_ns(t));
                 return Err(LogError::Check {
                     path: path.to_path_buf(),
                     problems: vec![format!(

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 
 use serde::de::{Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
 
-use super::LogError;
-use super::channels::START_KEY;
+use crate::LogError;
+use crate::channels::START_KEY;
 
 /// One CSV file written.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -231,7 +231,7 @@ fn messages(path: &Path) -> Result<mcap::io::MessageReader<BufReader<File>>, Log
 fn read_error(path: &Path, e: mcap::McapError) -> LogError {
     LogError::invalid(
         path,
-        format!("{}; if the log was cut off mid-write, run `exo log recover` first", super::check::explain(&e)),
+        format!("{}; if the log was cut off mid-write, run `exo log recover` first", crate::check::explain(&e)),
     )
 }
 
@@ -240,7 +240,7 @@ fn read_error(path: &Path, e: mcap::McapError) -> LogError {
 /// Reads the file twice: once for the columns, once for the rows.
 pub fn export_csv(input: impl AsRef<Path>, dir: Option<&Path>, only: &[String]) -> Result<CsvReport, LogError> {
     let input = input.as_ref();
-    super::check::require_magic(&mut File::open(input).map_err(|e| LogError::io("open", input, e))?, input)?;
+    crate::check::require_magic(&mut File::open(input).map_err(|e| LogError::io("open", input, e))?, input)?;
     let dir = dir.map_or_else(|| default_csv_dir(input), Path::to_path_buf);
 
     // Pass 1: channels and their shapes.

@@ -9,10 +9,10 @@ use std::f64::consts::TAU;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use super::LogError;
-use super::event::{EventKind, EventRecord};
-use super::writer::{LogOptions, LogSummary, LogWriter};
-use crate::record::{FatigueModeCode, LawCode, SupervisorCode, TickRecord, fault, sensor};
+use crate::LogError;
+use exo_record::{EventKind, EventRecord};
+use crate::writer::{LogOptions, LogSummary, LogWriter};
+use exo_record::{FatigueModeCode, LawCode, SupervisorCode, TickRecord, fault, sensor};
 
 /// Joint names of the demo (those of the template leg, eq 1).
 pub const DEMO_JOINT_NAMES: [&str; 5] = ["knee_sagittal", "knee_coronal", "ankle_flexion", "ankle_inversion", "mtp"];

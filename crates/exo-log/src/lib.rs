@@ -1,4 +1,6 @@
-//! MCAP session logs: every signal of the 100 Hz tick (issue 6, item 4).
+#![doc = include_str!("../README.md")]
+
+//! MCAP session logs: every signal of the 100 Hz tick.
 //!
 //! The log records the signals of the whole chain of the MFAC paper — joint state (eq 1), shoe
 //! wrenches (eq 2), knee torques (eqs 3-6), activation and its confidence (eq 18), fatigue
@@ -30,14 +32,14 @@
 //! is the wall-clock start of the session (stored in the `exo.session` metadata record and in
 //! every channel's metadata) and `time_ns` the record's time on the injected clock.
 //!
-//! [`TickRecord`]: crate::record::TickRecord
-//! [`TickRecord::dropped_records`]: crate::record::TickRecord::dropped_records
+//! [`TickRecord`]: exo_record::TickRecord
+//! [`TickRecord::dropped_records`]: exo_record::TickRecord::dropped_records
 
 pub mod channels;
 mod check;
 mod csv;
 pub mod demo;
-mod event;
+
 mod logger;
 mod read;
 mod recover;
@@ -47,11 +49,11 @@ use std::path::{Path, PathBuf};
 
 pub use check::{ChannelInfo, CheckReport, LogInfo, check, info};
 pub use csv::{CsvFile, CsvReport, default_csv_dir, export_csv};
-pub use event::{EVENT_MESSAGE_LEN, EventKind, EventRecord};
+pub use exo_record::{EVENT_MESSAGE_LEN, EventKind, EventRecord};
 pub use logger::Logger;
 pub use read::TickReader;
-#[cfg(test)]
-pub(crate) use read::copy_without_channel;
+#[cfg(any(test, feature = "test-support"))]
+pub use read::copy_without_channel;
 pub use recover::{RecoverReport, default_recovered_path, recover};
 pub use writer::{Compression, LogOptions, LogSummary, LogWriter, MAX_QUEUE_CAPACITY};
 

@@ -5,8 +5,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use crossbeam_queue::ArrayQueue;
 
-use super::event::EventRecord;
-use crate::record::TickRecord;
+use exo_record::EventRecord;
+use exo_record::TickRecord;
 
 /// One queue slot: a tick or an event, both plain data.
 #[derive(Debug, Clone, Copy)]

@@ -6,10 +6,13 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
-use super::LogError;
-use super::channels::{IMU_NAMES, JOINT_NAMES_KEY, OPTIONAL_TICK_CHANNELS, SENSORS, START_KEY, TICK_CHANNELS};
-use super::check::{read_summary, require_magic};
-use crate::record::{FLOAT_FIELDS, MAX_HORIZON, MAX_JOINTS, TickRecord, sensor};
+use crate::LogError;
+use crate::channels::{
+    AXES, JOINT_NAMES_KEY, NON_FINITE_CHANNEL, NON_FINITE_KEY, OPTIONAL_TICK_CHANNELS, Readings, SENSORS, START_KEY,
+    TICK_CHANNELS, WRENCH_PARTS, logged_len, tick_field,
+};
+use crate::check::{read_summary, require_magic};
+use exo_record::{Channel, FLOAT_FIELDS, Field, Reading, Shape, TickRecord, ValuesMut, sensor};
 
 /// A non-finite number listed in `/exo/sensors.non_finite`: field (into [`FLOAT_FIELDS`]),
 /// element and bits.
@@ -24,7 +27,8 @@ struct Partial {
 }
 
 /// Iterates over the ticks of a log, each rebuilt from its tick-channel messages, in file
-/// order; every field reads back bit for bit. The log's summary says which tick channels it
+/// order, following the field table ([`TickRecord::FIELDS`]); every field reads back bit for
+/// bit (but `reserved`, which is not logged and reads as zero). The log's summary says which tick channels it
 /// has: a log without `/exo/sensors` (written before `TickRecord` v3) is read without the raw
 /// sensor fields (left at zero, see [`Self::has_raw_sensors`]) and with its non-finite numbers
 /// (written as `null`) as NaN. Events, statistics and the configuration are skipped. A last
@@ -48,7 +52,7 @@ impl std::fmt::Debug for TickReader {
 
 impl TickReader {
     /// Opens a log (a complete file with its summary: one cut off mid-write goes through
-    /// [`super::recover`] first). Fails if the log has some tick channels but not all of those
+    /// [`crate::recover`] first). Fails if the log has some tick channels but not all of those
     /// every exo log has.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref();
@@ -116,7 +120,7 @@ impl TickReader {
             let topic = TICK_CHANNELS[index].topic;
             let context = |m: String| LogError::invalid(&self.path, format!("{topic} message {}: {m}", message.sequence));
             let value: Value = serde_json::from_slice(&message.data).map_err(|e| context(format!("not JSON: {e}")))?;
-            let tick = uint(&value, "tick").map_err(context)?;
+            let tick = uint(&value, tick_field().map_or("tick", |(_, key)| key)).map_err(context)?;
             let start = message.channel.metadata.get(START_KEY).and_then(|s| s.parse::<u64>().ok()).unwrap_or(0);
             let time_ns = message.log_time.saturating_sub(start);
 
@@ -144,7 +148,8 @@ impl TickReader {
                 ));
             }
             let names = message.channel.metadata.get(JOINT_NAMES_KEY);
-            decode(index, &value, names.map(String::as_str), &mut partial.record, &mut partial.non_finite)
+            let channel = Channel::ALL.get(index).copied().ok_or_else(|| context(format!("no tick channel {index}")))?;
+            decode(channel, &value, names.map(String::as_str), &mut partial.record, &mut partial.non_finite)
                 .map_err(|m| LogError::invalid(&self.path, format!("{topic} message of tick {tick}: {m}")))?;
             partial.seen |= 1 << index;
             if partial.seen == self.complete {
@@ -195,23 +200,38 @@ fn uint(v: &Value, key: &str) -> Result<u64, String> {
     x.as_u64().ok_or_else(|| format!("field `{key}` = {x} is not a non-negative integer"))
 }
 
-fn small<T: TryFrom<u64>>(v: &Value, key: &str) -> Result<T, String> {
+/// Sets element `index` of an integer field from `v[key]`.
+fn set_integer(values: &mut ValuesMut<'_>, index: usize, v: &Value, key: &str) -> Result<(), String> {
     let x = uint(v, key)?;
-    T::try_from(x).map_err(|_| format!("field `{key}` = {x} is out of range"))
+    if values.set_integer(index, x) { Ok(()) } else { Err(format!("field `{key}` = {x} is out of range")) }
+}
+
+/// Sets element `index` of an `f64` field from `v[key]` (`null`: NaN).
+fn set_float(values: &mut ValuesMut<'_>, index: usize, v: &Value, key: &str) -> Result<(), String> {
+    let x = num(v, key)?;
+    if values.set_float(index, x) { Ok(()) } else { Err(format!("field `{key}` does not fit its record field")) }
+}
+
+/// The `f64`s of a field (empty for an integer field).
+fn floats_mut<'a>(values: ValuesMut<'a>) -> &'a mut [f64] {
+    match values {
+        ValuesMut::F64(v) => v,
+        _ => &mut [],
+    }
 }
 
 fn vec3(v: &Value, key: &str, out: &mut [f64]) -> Result<(), String> {
     let o = field(v, key)?;
-    for (slot, axis) in out.iter_mut().zip(["x", "y", "z"]) {
+    for (slot, axis) in out.iter_mut().zip(AXES) {
         *slot = num(o, axis).map_err(|m| format!("{key}.{m}"))?;
     }
     Ok(())
 }
 
-fn numbers(v: &Value, key: &str, out: &mut [f64], len: usize) -> Result<(), String> {
+fn numbers(v: &Value, key: &str, out: &mut [f64], len: usize, count: &str) -> Result<(), String> {
     let items = field(v, key)?.as_array().ok_or_else(|| format!("field `{key}` is not an array"))?;
     if items.len() != len {
-        return Err(format!("field `{key}` has {} entries, the horizon is {len}", items.len()));
+        return Err(format!("field `{key}` has {} entries, {count} is {len}", items.len()));
     }
     for (i, (slot, x)) in out.iter_mut().zip(items).enumerate() {
         *slot = match x {
@@ -237,17 +257,9 @@ fn restore_non_finite(r: &mut TickRecord, entries: &[NonFinite]) -> Result<(), S
     Ok(())
 }
 
-/// A timestamp and status of `/exo/sensors` into slot `index` of the record's arrays.
-fn stamp(v: &Value, key: &str, r: &mut TickRecord, index: usize) -> Result<(), String> {
-    let o = field(v, key)?;
-    r.sensor_time_ns[index] = uint(o, "time_ns").map_err(|m| format!("{key}.{m}"))?;
-    r.sensor_status[index] = small(o, "status").map_err(|m| format!("{key}.{m}"))?;
-    Ok(())
-}
-
 /// The `non_finite` entries of `/exo/sensors`.
 fn non_finite_entries(v: &Value, out: &mut Vec<NonFinite>) -> Result<(), String> {
-    let items = field(v, "non_finite")?.as_array().ok_or("field `non_finite` is not an array")?;
+    let items = field(v, NON_FINITE_KEY)?.as_array().ok_or("field `non_finite` is not an array")?;
     for (i, item) in items.iter().enumerate() {
         let context = |m: String| format!("non_finite[{i}].{m}");
         let name = field(item, "field").map_err(context)?;
@@ -265,123 +277,103 @@ fn non_finite_entries(v: &Value, out: &mut Vec<NonFinite>) -> Result<(), String>
     Ok(())
 }
 
-/// Fills the fields of tick channel `index` from its JSON; `/exo/sensors` also adds its
-/// non-finite numbers to `non_finite`.
+/// Fills the fields of tick channel `channel` from its JSON, as the field table places them;
+/// `/exo/sensors` also adds its non-finite numbers to `non_finite`.
 fn decode(
-    index: usize,
+    channel: Channel,
     v: &Value,
     joint_names: Option<&str>,
     r: &mut TickRecord,
     non_finite: &mut Vec<NonFinite>,
 ) -> Result<(), String> {
-    match index {
-        0 => {
-            let n: u32 = small(v, "n_joints")?;
-            if n as usize > MAX_JOINTS {
-                return Err(format!("field `n_joints` = {n} exceeds {MAX_JOINTS}"));
+    // Counts first: the fields they count need them.
+    let is_count = |f: &&Field| matches!(f.placement().map(|p| p.shape), Some(Shape::Count { .. }));
+    for f in channel.fields().filter(is_count).chain(channel.fields().filter(|f| !is_count(f))) {
+        decode_field(f, v, joint_names, r)?;
+    }
+    if channel == NON_FINITE_CHANNEL {
+        non_finite_entries(v, non_finite)?;
+    }
+    Ok(())
+}
+
+/// Fills field `f` from its channel's JSON.
+fn decode_field(f: &Field, v: &Value, joint_names: Option<&str>, r: &mut TickRecord) -> Result<(), String> {
+    let Some(p) = f.placement() else { return Ok(()) };
+    let key = p.key;
+    if p.optional {
+        // Logs written before the field: left at 0.
+        let probe = match p.shape {
+            Shape::Code { code_key, .. } => code_key,
+            _ => key,
+        };
+        if v.get(probe).is_none() {
+            return Ok(());
+        }
+    }
+    let n = logged_len(f, r);
+    let mut values = (f.get_mut)(r);
+    match p.shape {
+        Shape::Number => set_float(&mut values, 0, v, key),
+        Shape::Integer | Shape::Bits { .. } => set_integer(&mut values, 0, v, key),
+        Shape::Count { max } => {
+            let x = uint(v, key)?;
+            if usize::try_from(x).map_or(true, |x| x > max) {
+                return Err(format!("field `{key}` = {x} exceeds {max}"));
             }
-            r.n_joints = n;
-            let q = field(v, "q")?;
+            set_integer(&mut values, 0, v, key)
+        }
+        Shape::Code { code_key, .. } => set_integer(&mut values, 0, v, code_key),
+        Shape::Vec3 => vec3(v, key, floats_mut(values)),
+        Shape::Wrench => {
+            let o = field(v, key)?;
+            let w = floats_mut(values);
+            for (part, start, _) in WRENCH_PARTS {
+                let slots = w.get_mut(start..).unwrap_or_default();
+                vec3(o, part, slots).map_err(|m| format!("{key}.{m}"))?;
+            }
+            Ok(())
+        }
+        Shape::ByJointName { .. } => {
+            let q = field(v, key)?;
             let configured: Vec<&str> = joint_names.unwrap_or("").split(',').filter(|s| !s.is_empty()).collect();
-            for i in 0..n as usize {
+            for (i, slot) in floats_mut(values).iter_mut().take(n).enumerate() {
                 let name = configured.get(i).map_or_else(|| format!("q{i}"), |s| (*s).to_owned());
-                r.q[i] = num(q, &name).map_err(|m| format!("q.{m}"))?;
-            }
-            vec3(v, "gravity_base", &mut r.gravity_base)
-        }
-        1 => {
-            for (key, w) in [("front", &mut r.wrench_front), ("rear", &mut r.wrench_rear)] {
-                let o = field(v, key)?;
-                vec3(o, "force", &mut w[..3]).map_err(|m| format!("{key}.{m}"))?;
-                vec3(o, "torque", &mut w[3..]).map_err(|m| format!("{key}.{m}"))?;
+                *slot = num(q, &name).map_err(|m| format!("{key}.{m}"))?;
             }
             Ok(())
         }
-        2 => {
-            r.knee_flexion = num(v, "flexion")?;
-            r.tau_kf = num(v, "tau_kf")?;
-            r.tau_d = num(v, "tau_d")?;
-            r.tau_hat = num(v, "tau_hat")?;
-            Ok(())
-        }
-        3 => {
-            r.activation = num(v, "E")?;
-            r.activation_mean = num(v, "mean")?;
-            r.activation_std = num(v, "std")?;
-            Ok(())
-        }
-        4 => {
-            r.fatigue = num(v, "V")?;
-            r.fatigue_mode = small(v, "mode_code")?;
-            Ok(())
-        }
-        5 => {
-            r.law = small(v, "law_code")?;
-            r.solver_status = small(v, "status")?;
-            // Logs before TickRecord v3 have no solver path.
-            r.solver_path = if v.get("path_code").is_some() { small(v, "path_code")? } else { 0 };
-            r.solver_iterations = small(v, "iterations")?;
-            r.solver_time = num(v, "time")?;
-            r.solver_cost = num(v, "cost")?;
-            let horizon: u32 = small(v, "horizon")?;
-            if horizon as usize > MAX_HORIZON {
-                return Err(format!("field `horizon` = {horizon} exceeds {MAX_HORIZON}"));
-            }
-            r.horizon = horizon;
-            numbers(v, "plan_p", &mut r.plan_p, horizon as usize)?;
-            numbers(v, "plan_force", &mut r.plan_force, horizon as usize)?;
-            numbers(v, "plan_fatigue", &mut r.plan_fatigue, horizon as usize)
-        }
-        6 => {
-            r.force_ref = num(v, "force_ref")?;
-            r.force_measured = num(v, "force_measured")?;
-            r.motor_position = num(v, "motor_position")?;
-            r.motor_velocity = num(v, "motor_velocity")?;
-            r.motor_current = num(v, "motor_current")?;
-            r.power = num(v, "power")?;
-            r.actuator_faults = small(v, "faults")?;
-            Ok(())
-        }
-        7 => {
-            r.supervisor = small(v, "state_code")?;
-            r.faults = small(v, "faults")?;
-            Ok(())
-        }
-        8 => {
-            r.wake_latency = num(v, "wake_latency")?;
-            r.compute_time = num(v, "compute_time")?;
-            r.overruns = uint(v, "overruns")?;
-            r.dropped_records = uint(v, "dropped_records")?;
-            // Logs written before the field: 0.
-            r.force_overruns = v.get("force_overruns").map_or(Ok(0), |_| uint(v, "force_overruns"))?;
-            Ok(())
-        }
-        _ => {
-            let imus = field(v, "imu")?;
-            for (k, name) in IMU_NAMES.iter().enumerate() {
-                let imu = field(imus, name).map_err(|m| format!("imu.{m}"))?;
-                for (j, angle) in ["yaw", "pitch", "roll"].iter().enumerate() {
-                    r.imu_euler_deg[3 * k + j] = num(imu, angle).map_err(|m| format!("imu.{name}.{m}"))?;
+        Shape::First { count } => numbers(v, key, floats_mut(values), n, count.field),
+        Shape::Readings(_) => {
+            let readings = Readings::of(p.channel);
+            for group in readings.groups() {
+                for device in group.devices.clone() {
+                    for e in readings.entries(device).filter(|e| e.field.name == f.name) {
+                        let (object, path) = if group.nested {
+                            let imus = field(v, group.key)?;
+                            let name = sensor::KEYS[device];
+                            (field(imus, name).map_err(|m| format!("{}.{m}", group.key))?, format!("{}.{name}", group.key))
+                        } else {
+                            (field(v, group.key)?, group.key.to_owned())
+                        };
+                        match e.kind {
+                            Reading::Angles => set_float(&mut values, e.index, object, e.key),
+                            Reading::Times | Reading::Statuses => set_integer(&mut values, e.index, object, e.key),
+                        }
+                        .map_err(|m| format!("{path}.{m}"))?;
+                    }
                 }
-                stamp(imus, name, r, sensor::IMU0 + k).map_err(|m| format!("imu.{m}"))?;
             }
-            stamp(v, "wrench_front", r, sensor::WRENCH_FRONT)?;
-            stamp(v, "wrench_rear", r, sensor::WRENCH_REAR)?;
-            stamp(v, "load_cell", r, sensor::LOAD_CELL)?;
-            let actuator = field(v, "actuator")?;
-            r.sensor_status[sensor::ACTUATOR] = small(actuator, "status").map_err(|m| format!("actuator.{m}"))?;
-            r.request = small(v, "request_code")?;
-            r.force_loop_faults = small(v, "force_loop_faults")?;
-            non_finite_entries(v, non_finite)
+            Ok(())
         }
     }
 }
 
 /// Copies the log at `from` to `to` without the messages and channel of `topic`, as a log of
-/// an older writer that did not have it.
-#[cfg(test)]
-pub(crate) fn copy_without_channel(from: &Path, to: &Path, topic: &str) {
-    #![allow(clippy::unwrap_used)]
+/// an older writer that did not have it. Test support (panics on any error).
+#[cfg(any(test, feature = "test-support"))]
+#[allow(clippy::panic, clippy::unwrap_used)]
+pub fn copy_without_channel(from: &Path, to: &Path, topic: &str) {
     let bytes = std::fs::read(from).unwrap();
     let mut out = mcap::Writer::new(std::io::BufWriter::new(File::create(to).unwrap())).unwrap();
     for message in mcap::MessageStream::new(&bytes).unwrap() {
@@ -397,8 +389,9 @@ pub(crate) fn copy_without_channel(from: &Path, to: &Path, topic: &str) {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::panic)]
     use super::*;
-    use crate::log::demo::{demo_options, synthetic_tick};
-    use crate::log::{LogOptions, LogWriter};
+    use crate::demo::{demo_options, synthetic_tick};
+    use crate::{LogOptions, LogWriter};
+    use exo_record::{MAX_HORIZON, MAX_JOINTS};
 
     fn write(path: &Path, ticks: &[TickRecord]) {
         let options = LogOptions { queue_capacity: 64, start_unix_ns: Some(1_700_000_000_000_000_000), ..demo_options() };
@@ -447,6 +440,56 @@ mod tests {
             assert_eq!(without_floats(b), without_floats(t), "tick {}", t.tick);
         }
         assert_eq!(back[2].force_measured.to_bits(), odd_nan.to_bits());
+    }
+
+    /// A record with a distinct value in every element of every field, through the table:
+    /// counts at their maximum (every element logged), codes known and unknown, and among
+    /// the floats NaNs (with payloads, negative), infinities, -0 and a subnormal.
+    fn distinct_record(seed: u64) -> TickRecord {
+        let specials = [f64::NAN, -f64::NAN, f64::from_bits(0x7ff0_dead_beef_0001), f64::INFINITY, f64::NEG_INFINITY, -0.0, 5e-324];
+        let mut r = TickRecord::default();
+        let mut k = seed;
+        for f in TickRecord::FIELDS {
+            let mut values = (f.get_mut)(&mut r);
+            for i in 0..f.len {
+                k += 1;
+                let x = specials.get((k % 23) as usize).copied().unwrap_or(k as f64 * 1.000_000_1 - 1e3);
+                assert!(values.set_integer(i, k) || values.set_integer(i, k % 251) || values.set_float(i, x), "{}", f.name);
+            }
+        }
+        r.time_ns = seed * 10_000_000;
+        r.n_joints = MAX_JOINTS as u32;
+        r.horizon = MAX_HORIZON as u32;
+        r.reserved = [0; 2]; // not logged
+        r
+    }
+
+    /// Every byte of `a` and `b` agrees, through the table (floats by their bits).
+    fn assert_same_bits(a: &TickRecord, b: &TickRecord) {
+        for f in TickRecord::FIELDS {
+            let (x, y) = ((f.get)(a), (f.get)(b));
+            for i in 0..f.len {
+                let bits = |v: &exo_record::Values<'_>| v.integer(i).or_else(|| v.float(i).map(f64::to_bits));
+                assert_eq!(bits(&x), bits(&y), "{}[{i}]", f.name);
+            }
+        }
+    }
+
+    #[test]
+    fn a_record_with_distinct_values_in_every_field_reads_back_bit_for_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("distinct.mcap");
+        let ticks: Vec<TickRecord> = (0..4).map(|t| TickRecord { tick: t, ..distinct_record(t * 1000) }).collect();
+        for r in &ticks {
+            let non_finite = r.floats().iter().flat_map(|f| f.iter()).filter(|x| !x.is_finite()).count();
+            assert!(non_finite > 20, "{non_finite}");
+        }
+        write(&path, &ticks);
+        let back: Vec<TickRecord> = TickReader::open(&path).unwrap().map(Result::unwrap).collect();
+        assert_eq!(back.len(), ticks.len());
+        for (b, t) in back.iter().zip(&ticks) {
+            assert_same_bits(b, t);
+        }
     }
 
     #[test]

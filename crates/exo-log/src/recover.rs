@@ -1,6 +1,6 @@
 //! `exo log recover`: a valid log from one cut off mid-write.
 //!
-//! The writer only ever appends whole chunks (see [`super::LogOptions::flush_interval`]), so a
+//! The writer only ever appends whole chunks (see [`crate::LogOptions::flush_interval`]), so a
 //! crash leaves the header, schemas, channels, metadata and complete chunks, followed by part
 //! of one record. Recovery reads records in order and keeps every one that is complete and,
 //! for chunks, whose CRC matches; it stops at the first record that is cut off or damaged and
@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 use mcap::records::{MessageHeader, Metadata, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
-use super::LogError;
-use super::channels::{LOG_STATS, LogStats, RECOVERY_METADATA};
-use super::check::{explain, require_magic, stats_from_json};
+use crate::LogError;
+use crate::channels::{LOG_STATS, LogStats, RECOVERY_METADATA};
+use crate::check::{explain, require_magic, stats_from_json};
 
 /// What [`recover`] kept.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -65,8 +65,8 @@ impl fmt::Display for RecoverReport {
             Some((first, last)) => writeln!(
                 f,
                 "time      {} .. {} ({:.3} s); last timestamp {last} ns",
-                super::format_unix_ns(first),
-                super::format_unix_ns(last),
+                crate::format_unix_ns(first),
+                crate::format_unix_ns(last),
                 last.saturating_sub(first) as f64 * 1e-9
             )?,
             None => writeln!(f, "time      no messages")?,

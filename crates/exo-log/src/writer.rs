@@ -11,13 +11,13 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use mcap::records::{MessageHeader, Metadata};
 
-use super::LogError;
-use super::channels::{
+use crate::LogError;
+use crate::channels::{
     self, ALL_CHANNELS, CLOSE_METADATA, CONFIG, CONFIG_METADATA, EVENTS, Encoder, JOINT_NAMES_KEY, LOG_STATS, LogStats,
     MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING, SESSION_METADATA, START_KEY, TICK_CHANNELS,
 };
-use super::logger::{LogRecord, Logger, Shared};
-use crate::record::{MAX_JOINTS, TickRecord};
+use crate::logger::{LogRecord, Logger, Shared};
+use exo_record::{MAX_JOINTS, TickRecord};
 
 /// Chunk compression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -205,7 +205,7 @@ impl LogWriter {
         path: &Path,
         options: &LogOptions,
     ) -> Result<(Logger, LogWriter), LogError> {
-        let session = Session::open(sink, sync, path, options)?;
+        let session = OpenLog::open(sink, sync, path, options)?;
         let shared = Arc::clone(&session.shared);
         let handle = std::thread::Builder::new()
             .name("exo-log-writer".to_owned())
@@ -252,7 +252,7 @@ fn now_unix_ns() -> u64 {
 }
 
 /// The writer thread's state.
-struct Session<W: Write + Seek> {
+struct OpenLog<W: Write + Seek> {
     mcap: mcap::Writer<BufWriter<W>>,
     sync: Option<File>,
     path: PathBuf,
@@ -281,7 +281,7 @@ struct Session<W: Write + Seek> {
     last_sync: Instant,
 }
 
-impl<W: Write + Seek> Session<W> {
+impl<W: Write + Seek> OpenLog<W> {
     fn open(sink: W, sync: Option<File>, path: &Path, options: &LogOptions) -> Result<Self, LogError> {
         let mcap_err = |action| move |e| LogError::mcap(action, path, e);
         let compression = match options.compression {
@@ -322,7 +322,7 @@ impl<W: Write + Seek> Session<W> {
         let mut session_metadata = options.session_metadata.clone();
         session_metadata.extend([
             (START_KEY.to_owned(), start_unix_ns.to_string()),
-            ("start_utc".to_owned(), super::format_unix_ns(start_unix_ns)),
+            ("start_utc".to_owned(), crate::format_unix_ns(start_unix_ns)),
             ("exo_version".to_owned(), env!("CARGO_PKG_VERSION").to_owned()),
             ("tick_record_bytes".to_owned(), size_of::<TickRecord>().to_string()),
             ("queue_capacity".to_owned(), options.queue_capacity.to_string()),

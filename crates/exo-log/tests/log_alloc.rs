@@ -5,9 +5,9 @@
 
 use std::fmt::Write as _;
 
-use exo_runtime::log::demo::{demo_options, synthetic_tick};
-use exo_runtime::log::{EventKind, EventRecord, LogOptions, LogWriter};
-use exo_runtime::record::{SupervisorCode, fault};
+use exo_log::demo::{demo_options, synthetic_tick};
+use exo_log::{EventKind, EventRecord, LogOptions, LogWriter};
+use exo_record::{SupervisorCode, fault};
 use exo_testkit::{CountingAllocator, allocations_in};
 
 #[global_allocator]

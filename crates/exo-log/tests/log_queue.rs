@@ -11,8 +11,8 @@ use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
-use exo_runtime::log::demo::{demo_options, synthetic_tick};
-use exo_runtime::log::{self, LogError, LogOptions, LogWriter, Logger, TickReader};
+use exo_log::demo::{demo_options, synthetic_tick};
+use exo_log::{LogError, LogOptions, LogWriter, Logger, TickReader};
 
 /// A file whose next write, once armed, blocks until released (a stalled disk), or fails.
 struct Sink {
@@ -130,12 +130,12 @@ fn a_stalled_writer_makes_pushes_drop_and_count_never_block() {
     let numbers: Vec<u64> = ticks.iter().map(|r| r.tick).collect();
     assert_eq!(numbers, (0..=capacity as u64).collect::<Vec<_>>());
     assert!(ticks.iter().all(|r| r.dropped_records == 0), "these were pushed before any drop");
-    let info = log::info(&path).unwrap();
+    let info = exo_log::info(&path).unwrap();
     assert_eq!(info.dropped_records(), Some(extra as u64));
     assert!(info.to_string().contains(&format!("dropped {extra}")));
     let high_water = info.last_stats.unwrap().queue_high_water;
     assert_eq!(high_water, capacity as u64, "the writer saw the full queue");
-    log::check(&path).unwrap();
+    exo_log::check(&path).unwrap();
 }
 
 #[test]

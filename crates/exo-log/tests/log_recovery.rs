@@ -8,8 +8,8 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use exo_runtime::log::demo::{TICK_NS, demo_options, synthetic_event, synthetic_tick};
-use exo_runtime::log::{self, LogOptions, LogWriter, TickReader};
+use exo_log::demo::{TICK_NS, demo_options, synthetic_event, synthetic_tick};
+use exo_log::{LogOptions, LogWriter, TickReader};
 
 const START: u64 = 1_750_000_000_000_000_000;
 
@@ -63,14 +63,14 @@ fn a_file_cut_at_any_byte_recovers_exactly_its_complete_chunks() {
     for (i, &cut) in cuts.iter().enumerate() {
         let truncated = dir.path().join(format!("cut{i}.mcap"));
         std::fs::write(&truncated, &bytes[..cut as usize]).unwrap();
-        assert!(log::check(&truncated).is_err(), "check passed a file cut at {cut} of {size}");
+        assert!(exo_log::check(&truncated).is_err(), "check passed a file cut at {cut} of {size}");
         let out = dir.path().join(format!("cut{i}.recovered.mcap"));
-        let report = log::recover(&truncated, &out).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
+        let report = exo_log::recover(&truncated, &out).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
         let expected: usize = chunks.iter().filter(|(end, _)| *end <= cut).map(|c| c.1).sum();
         assert_eq!(report.messages as usize, expected, "cut at {cut}: {report}");
         // Cut in the summary section: the data section is whole; before it: why it stopped.
         assert!(report.bytes_kept <= cut && (report.stopped.is_some() != report.had_data_end), "cut at {cut}: {report}");
-        log::check(&out).unwrap_or_else(|e| panic!("recovered file of the cut at {cut} is invalid: {e}"));
+        exo_log::check(&out).unwrap_or_else(|e| panic!("recovered file of the cut at {cut} is invalid: {e}"));
         let got = messages(&out);
         assert_eq!(got[..], reference[..expected], "cut at {cut}: not the first {expected} messages");
         assert_eq!(report.time_range.map(|r| r.1), got.iter().map(|m| m.1).max());
@@ -80,16 +80,16 @@ fn a_file_cut_at_any_byte_recovers_exactly_its_complete_chunks() {
 
     // The whole file: everything kept, nothing reported cut off.
     let out = dir.path().join("whole.recovered.mcap");
-    let report = log::recover(&path, &out).unwrap();
+    let report = exo_log::recover(&path, &out).unwrap();
     assert!(report.had_data_end && report.stopped.is_none(), "{report}");
     assert_eq!(messages(&out), reference);
-    let info = log::info(&out).unwrap();
+    let info = exo_log::info(&out).unwrap();
     assert!(info.metadata("exo.recovery").is_some() && info.metadata("exo.session").is_some());
     assert_eq!(info.dropped_records(), Some(0));
     // Cut inside the magic: not an MCAP file.
     let tiny = dir.path().join("tiny.mcap");
     std::fs::write(&tiny, &bytes[..5]).unwrap();
-    assert!(log::recover(&tiny, dir.path().join("tiny.recovered.mcap")).unwrap_err().to_string().contains("not an MCAP file"));
+    assert!(exo_log::recover(&tiny, dir.path().join("tiny.recovered.mcap")).unwrap_err().to_string().contains("not an MCAP file"));
 }
 
 #[test]
@@ -112,11 +112,11 @@ fn a_damaged_chunk_ends_recovery_there() {
     let bad = dir.path().join("flipped.mcap");
     std::fs::write(&bad, &bytes).unwrap();
     let out = dir.path().join("flipped.recovered.mcap");
-    let report = log::recover(&bad, &out).unwrap();
+    let report = exo_log::recover(&bad, &out).unwrap();
     assert_eq!(report.messages as usize, before, "{report}");
     let reason = report.stopped.clone().unwrap();
     assert!(reason.contains(&format!("the chunk at byte {}", victim.chunk_start_offset)), "{reason}");
-    log::check(&out).unwrap();
+    exo_log::check(&out).unwrap();
     assert_eq!(messages(&out)[..], reference[..before]);
 }
 
@@ -185,11 +185,11 @@ fn sigkill_mid_run_loses_at_most_about_a_second() {
     child.0.wait().unwrap();
     let (last_tick, last_ns) = last_reported.expect("the child reported nothing");
 
-    let err = log::check(&path).unwrap_err().to_string();
+    let err = exo_log::check(&path).unwrap_err().to_string();
     assert!(err.contains("exo log recover"), "{err}");
     let out = dir.path().join("killed.recovered.mcap");
-    let report = log::recover(&path, &out).unwrap();
-    log::check(&out).unwrap();
+    let report = exo_log::recover(&path, &out).unwrap();
+    exo_log::check(&out).unwrap();
     let recovered_ns = report.time_range.unwrap().1 - START;
     let lost = Duration::from_nanos(last_ns - recovered_ns);
     eprintln!(

@@ -7,16 +7,16 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use exo_runtime::log::channels::{self, ALL_CHANNELS, TICK_CHANNELS};
-use exo_runtime::log::demo::{DEMO_JOINT_NAMES, demo_options, synthetic_event, synthetic_tick};
-use exo_runtime::log::{self, EventKind, EventRecord, LogError, LogOptions, LogWriter, TickReader};
-use exo_runtime::record::{MAX_HORIZON, SupervisorCode, TickRecord, fault};
+use exo_log::channels::{self, ALL_CHANNELS, TICK_CHANNELS};
+use exo_log::demo::{DEMO_JOINT_NAMES, demo_options, synthetic_event, synthetic_tick};
+use exo_log::{EventKind, EventRecord, LogError, LogOptions, LogWriter, TickReader};
+use exo_record::{MAX_HORIZON, SupervisorCode, TickRecord, fault};
 use serde_json::Value;
 
 const START: u64 = 1_700_000_000_000_000_000;
 
 /// Writes `n` synthetic ticks (and the demo's events) and returns what was pushed.
-fn write_log(path: &Path, n: u64, options: &LogOptions) -> (Vec<TickRecord>, Vec<EventRecord>, log::LogSummary) {
+fn write_log(path: &Path, n: u64, options: &LogOptions) -> (Vec<TickRecord>, Vec<EventRecord>, exo_log::LogSummary) {
     let (logger, writer) = LogWriter::create(path, options).unwrap();
     let (mut ticks, mut events) = (Vec::new(), Vec::new());
     for tick in 0..n {
@@ -123,7 +123,7 @@ fn assert_tick_matches(r: &TickRecord, m: &BTreeMap<&str, &Value>) {
     assert_eq!((int(&t["overruns"]), int(&t["dropped_records"])), (r.overruns, r.dropped_records));
     assert_eq!(int(&p["path_code"]), u64::from(r.solver_path));
     let sn = m["/exo/sensors"];
-    for (k, name) in channels::IMU_NAMES.iter().enumerate() {
+    for (k, name) in exo_record::sensor::KEYS[..exo_record::sensor::IMUS].iter().enumerate() {
         let imu = &sn["imu"][name];
         assert_eq!([num(&imu["yaw"]), num(&imu["pitch"]), num(&imu["roll"])], r.imu_euler_deg[3 * k..3 * k + 3], "{name}");
         assert_eq!((int(&imu["time_ns"]), int(&imu["status"])), (r.sensor_time_ns[k], u64::from(r.sensor_status[k])));
@@ -236,7 +236,7 @@ fn non_finite_values_are_null_in_json_and_exact_when_read_back() {
     assert_eq!(back.tau_kf.to_bits(), f64::NAN.to_bits());
     assert_eq!((back.plan_force[2], back.q[1]), (f64::INFINITY, f64::NEG_INFINITY));
     assert_eq!(back.tau_d, r.tau_d);
-    log::check(&path).unwrap();
+    exo_log::check(&path).unwrap();
 }
 
 #[test]
@@ -263,7 +263,7 @@ fn info_reports_channels_counts_duration_schemas_and_drops() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("info.mcap");
     let (_, events, _) = write_log(&path, 300, &options(512));
-    let info = log::info(&path).unwrap();
+    let info = exo_log::info(&path).unwrap();
     assert_eq!(info.profile, "exo");
     assert_eq!(info.start_unix_ns, Some(START));
     assert!((info.duration_s() - 2.99).abs() < 1e-9, "{}", info.duration_s());
@@ -281,7 +281,7 @@ fn info_reports_channels_counts_duration_schemas_and_drops() {
     for needle in ["/exo/knee", "exo.Knee", "duration  2.990 s", "dropped 0", "closed cleanly"] {
         assert!(text.contains(needle), "`{needle}` missing from:\n{text}");
     }
-    let report = log::check(&path).unwrap();
+    let report = exo_log::check(&path).unwrap();
     assert_eq!(report.messages, info.messages);
     assert_eq!(report.chunks, info.chunks);
 }
@@ -291,7 +291,7 @@ fn csv_export_has_one_file_per_channel_with_exact_values() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("csv.mcap");
     let (ticks, _, _) = write_log(&path, 150, &options(256));
-    let report = log::export_csv(&path, None, &[]).unwrap();
+    let report = exo_log::export_csv(&path, None, &[]).unwrap();
     assert_eq!(report.dir, dir.path().join("csv_csv"));
     let topics: Vec<&str> = report.files.iter().map(|f| f.topic.as_str()).collect();
     assert_eq!(topics.len(), ALL_CHANNELS.len(), "{topics:?}");
@@ -307,7 +307,7 @@ fn csv_export_has_one_file_per_channel_with_exact_values() {
         assert_eq!(values, [r.knee_flexion, r.tau_kf, r.tau_d, r.tau_hat]);
     }
 
-    let only = log::export_csv(&path, Some(&dir.path().join("mfac")), &["mfac".to_owned(), "/exo/wrenches".to_owned()]).unwrap();
+    let only = exo_log::export_csv(&path, Some(&dir.path().join("mfac")), &["mfac".to_owned(), "/exo/wrenches".to_owned()]).unwrap();
     assert_eq!(only.files.len(), 2);
     let mfac = std::fs::read_to_string(dir.path().join("mfac/exo_mfac.csv")).unwrap();
     let header: Vec<&str> = mfac.lines().next().unwrap().split(',').collect();
@@ -319,7 +319,7 @@ fn csv_export_has_one_file_per_channel_with_exact_values() {
     let wrenches = std::fs::read_to_string(dir.path().join("mfac/exo_wrenches.csv")).unwrap();
     assert!(wrenches.starts_with("log_time_ns,time_s,tick,front.force.x,front.force.y,front.force.z,front.torque.x"));
 
-    let err = log::export_csv(&path, None, &["nope".to_owned()]).unwrap_err().to_string();
+    let err = exo_log::export_csv(&path, None, &["nope".to_owned()]).unwrap_err().to_string();
     assert!(err.contains("no messages on a channel named `nope`"), "{err}");
 }
 
@@ -394,18 +394,18 @@ fn bad_files_are_refused_with_a_clear_message() {
     let text = dir.path().join("notes.mcap");
     std::fs::write(&text, "this is not an MCAP file at all").unwrap();
     for err in [
-        log::check(&text).unwrap_err(),
-        log::info(&text).unwrap_err(),
-        log::recover(&text, dir.path().join("o.mcap")).unwrap_err(),
-        log::export_csv(&text, None, &[]).unwrap_err(),
+        exo_log::check(&text).unwrap_err(),
+        exo_log::info(&text).unwrap_err(),
+        exo_log::recover(&text, dir.path().join("o.mcap")).unwrap_err(),
+        exo_log::export_csv(&text, None, &[]).unwrap_err(),
     ] {
         assert!(err.to_string().contains("not an MCAP file"), "{err}");
     }
     let empty = dir.path().join("empty.mcap");
     std::fs::write(&empty, "").unwrap();
-    assert!(log::check(&empty).unwrap_err().to_string().contains("not an MCAP file"));
+    assert!(exo_log::check(&empty).unwrap_err().to_string().contains("not an MCAP file"));
     let missing = dir.path().join("missing.mcap");
-    let err = log::info(&missing).unwrap_err().to_string();
+    let err = exo_log::info(&missing).unwrap_err().to_string();
     assert!(err.starts_with("cannot open ") && err.contains("missing.mcap"), "{err}");
     let err = TickReader::open(&missing).unwrap_err().to_string();
     assert!(err.starts_with("cannot open "), "{err}");
@@ -420,13 +420,13 @@ fn bad_files_are_refused_with_a_clear_message() {
     bytes[middle] ^= 0x55;
     let bad = dir.path().join("flipped.mcap");
     std::fs::write(&bad, &bytes).unwrap();
-    let err = log::check(&bad).unwrap_err();
+    let err = exo_log::check(&bad).unwrap_err();
     assert!(matches!(err, LogError::Check { .. }), "{err:?}");
     let msg = err.to_string();
     assert!(msg.contains("corrupt") || msg.contains("unreadable"), "{msg}");
     assert!(msg.contains("exo log recover"), "{msg}");
 
     // Recovery refuses to overwrite.
-    let err = log::recover(&good, &bad).unwrap_err().to_string();
+    let err = exo_log::recover(&good, &bad).unwrap_err().to_string();
     assert!(err.contains("already exists"), "{err}");
 }

@@ -18,11 +18,11 @@ fn value_error(e: impl std::fmt::Display) -> PyErr {
 #[pyfunction]
 fn moment_arm(py: Python<'_>, theta_deg: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
     let la = MomentArm::default();
-    if !theta_deg.is_instance_of::<PyUntypedArray>() {
-        if let Ok(t) = theta_deg.extract::<f64>() {
-            let v = la.at_deg(t).map_err(value_error)?;
-            return Ok(v.into_pyobject(py)?.into_any().unbind());
-        }
+    if !theta_deg.is_instance_of::<PyUntypedArray>()
+        && let Ok(t) = theta_deg.extract::<f64>()
+    {
+        let v = la.at_deg(t).map_err(value_error)?;
+        return Ok(v.into_pyobject(py)?.into_any().unbind());
     }
     let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = theta_deg.extract()?;
     let view = arr.as_array();

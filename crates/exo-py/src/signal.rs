@@ -322,14 +322,14 @@ fn resample_to<'py>(
 fn equally_spaced<'py>(py: Python<'py>, n_or_x: &Bound<'py, PyAny>, k: i64) -> PyResult<Py<PyAny>> {
     let k = usize::try_from(k)
         .map_err(|_| PyValueError::new_err(format!("k = {k} is invalid: must be >= 1")))?;
-    if !n_or_x.is_instance_of::<PyUntypedArray>() {
-        if let Ok(n) = n_or_x.extract::<i64>() {
-            let n = usize::try_from(n)
-                .map_err(|_| PyValueError::new_err(format!("n = {n} is invalid: must be >= 0")))?;
-            let idx = signal::equally_spaced_indices(n, k).map_err(value_error)?;
-            let idx: Vec<i64> = idx.into_iter().map(|i| i as i64).collect();
-            return Ok(idx.into_pyarray(py).into_any().unbind());
-        }
+    if !n_or_x.is_instance_of::<PyUntypedArray>()
+        && let Ok(n) = n_or_x.extract::<i64>()
+    {
+        let n = usize::try_from(n)
+            .map_err(|_| PyValueError::new_err(format!("n = {n} is invalid: must be >= 0")))?;
+        let idx = signal::equally_spaced_indices(n, k).map_err(value_error)?;
+        let idx: Vec<i64> = idx.into_iter().map(|i| i as i64).collect();
+        return Ok(idx.into_pyarray(py).into_any().unbind());
     }
     let x = vec1(n_or_x, "x")?;
     let y = signal::equally_spaced(&x, k).map_err(value_error)?;

@@ -2,63 +2,32 @@
 
 use core::fmt;
 
-use crate::record::SupervisorCode;
+use crate::SupervisorCode;
 
 /// Bytes of text an [`EventRecord`] carries; longer messages are cut at a character boundary.
 pub const EVENT_MESSAGE_LEN: usize = 96;
 
-/// What an [`EventRecord`] reports.
-#[repr(u8)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EventKind {
-    /// The supervisor changed state (`from_state` -> `to_state`).
-    SupervisorTransition = 0,
-    /// A fault was detected (`faults` holds its bits).
-    Fault = 1,
-    /// A command (IPC or signal) was accepted and applied.
-    Command = 2,
-    /// A command was refused; the message says why.
-    CommandRefused = 3,
-    /// A setting changed between ticks (assistance law, w_r, ...).
-    SettingsChanged = 4,
-    /// Anything else worth a line in the log.
-    Info = 5,
-    /// Something unexpected that did not stop the device.
-    Warning = 6,
-}
-
-impl EventKind {
-    /// Every kind, in code order.
-    pub const ALL: [EventKind; 7] = [
-        Self::SupervisorTransition,
-        Self::Fault,
-        Self::Command,
-        Self::CommandRefused,
-        Self::SettingsChanged,
-        Self::Info,
-        Self::Warning,
-    ];
-
-    /// The kind of a code, if it is one.
-    pub fn from_code(code: u8) -> Option<Self> {
-        Self::ALL.get(usize::from(code)).copied()
-    }
-
-    /// The name written to the log (`supervisor_transition`, ...).
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::SupervisorTransition => "supervisor_transition",
-            Self::Fault => "fault",
-            Self::Command => "command",
-            Self::CommandRefused => "command_refused",
-            Self::SettingsChanged => "settings_changed",
-            Self::Info => "info",
-            Self::Warning => "warning",
-        }
+code_enum! {
+    /// What an [`EventRecord`] reports.
+    pub enum EventKind {
+        /// The supervisor changed state (`from_state` -> `to_state`).
+        SupervisorTransition = 0 => "supervisor_transition",
+        /// A fault was detected (`faults` holds its bits).
+        Fault = 1 => "fault",
+        /// A command (IPC or signal) was accepted and applied.
+        Command = 2 => "command",
+        /// A command was refused; the message says why.
+        CommandRefused = 3 => "command_refused",
+        /// A setting changed between ticks (assistance law, w_r, ...).
+        SettingsChanged = 4 => "settings_changed",
+        /// Anything else worth a line in the log.
+        Info = 5 => "info",
+        /// Something unexpected that did not stop the device.
+        Warning = 6 => "warning",
     }
 }
 
-/// One event, plain data like [`crate::record::TickRecord`] so the real-time side can push it
+/// One event, plain data like [`crate::TickRecord`] so the real-time side can push it
 /// through the log queue without allocating. The message is text cut to
 /// [`EVENT_MESSAGE_LEN`] bytes; [`fmt::Write`] appends to it, so `write!(event, "w_r = {w}")`
 /// formats numbers without allocating.
@@ -69,7 +38,7 @@ pub struct EventRecord {
     pub tick: u64,
     /// Time on the injected clock, ns since start-up.
     pub time_ns: u64,
-    /// Supervisor fault bits involved ([`crate::record::fault`]), 0 if none.
+    /// Supervisor fault bits involved ([`crate::fault`]), 0 if none.
     pub faults: u32,
     /// [`EventKind`] as `u8`.
     pub kind: u8,
@@ -129,7 +98,7 @@ impl EventRecord {
 
     /// The kind, if `kind` is a known code.
     pub fn event_kind(&self) -> Option<EventKind> {
-        EventKind::from_code(self.kind)
+        EventKind::try_from(self.kind).ok()
     }
 
     /// Appends as much of `text` as fits, cut at a character boundary.
@@ -180,6 +149,6 @@ mod tests {
         assert_eq!(e.event_kind(), Some(EventKind::SettingsChanged));
         let t = EventRecord::transition(1, 2, SupervisorCode::Assisting, SupervisorCode::Fault, 8, "solver");
         assert_eq!((t.from_state, t.to_state, t.faults), (2, 3, 8));
-        assert_eq!(EventKind::from_code(200), None);
+        assert_eq!(EventKind::try_from(200), Err(crate::UnknownCode { type_name: "EventKind", code: 200 }));
     }
 }

@@ -1,4 +1,4 @@
-//! Stale and implausible sensor detection for the supervisor (issue 6, item 3): each control
+//! Stale and implausible sensor detection for the supervisor: each control
 //! tick's readings are checked for device errors, NaN, stale or future timestamps
 //! ([`exo_hal::check::check_reading`]), values outside the sensor's plausible range, jumps no
 //! body can make in one control period ([`exo_hal::check::JumpDetector`]) and IMUs stuck on one
@@ -11,27 +11,76 @@ use exo_core::imu::EulerYpr;
 use exo_hal::check::{CheckError, JumpDetector, StuckDetector, check_reading};
 use exo_hal::{ActuatorState, ErrorKind, Stamped};
 
-use crate::config::ChecksConfig;
-use crate::record::fault;
+use exo_record::{DeviceStatus, fault};
 
-/// One reading of a tick: the value, its timestamp and whether the device answered
-/// (`status` 0; else [`crate::record::sensor::status_code`] of its error kind).
+/// `[checks]`: the plausibility thresholds of [`SensorChecks`].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckSettings {
+    /// Oldest usable reading, ms. Default 20.
+    pub max_age_ms: f64,
+    /// Largest IMU angle step between control ticks, deg. Default 30.
+    pub imu_jump_deg: f64,
+    /// Largest wrench step between control ticks (any component, N or N m). Default 300.
+    pub wrench_jump: f64,
+    /// Largest load cell step between control ticks, N. Default 60.
+    pub load_cell_jump_n: f64,
+    /// Plausible load cell range, N: [-load_cell_max_n / 10, load_cell_max_n]. Default 400.
+    pub load_cell_max_n: f64,
+    /// Plausible wrench range (any component). Default 2000.
+    pub wrench_max: f64,
+    /// Consecutive identical IMU readings that mean a frozen IMU. Default 5.
+    pub imu_stuck_ticks: u32,
+    /// Consecutive identical wrench or load cell readings that mean a frozen sensor (they are
+    /// quantized, so they may repeat for a few ticks at rest). Default 25.
+    pub value_stuck_ticks: u32,
+}
+
+impl Default for CheckSettings {
+    fn default() -> Self {
+        Self {
+            max_age_ms: 20.0,
+            imu_jump_deg: 30.0,
+            wrench_jump: 300.0,
+            load_cell_jump_n: 60.0,
+            load_cell_max_n: 400.0,
+            wrench_max: 2000.0,
+            imu_stuck_ticks: 5,
+            value_stuck_ticks: 25,
+        }
+    }
+}
+
+impl CheckSettings {
+    /// The staleness limit.
+    pub fn max_age(&self) -> Duration {
+        Duration::from_secs_f64(self.max_age_ms / 1e3)
+    }
+}
+
+/// One reading of a tick: the value, its timestamp and, if the device failed, the kind of its
+/// error (a code only where it is written into a record or onto the loop link).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Reading<T> {
-    /// The value (meaningless when `status != 0`).
+    /// The value (meaningless when `error` is set).
     pub value: T,
     /// When it was sampled, on the device clock.
     pub timestamp: Duration,
-    /// 0: answered; else 1 + the error kind's code.
-    pub status: u8,
+    /// `None`: the device answered; else what kind of failure it reported.
+    pub error: Option<ErrorKind>,
 }
 
 impl<T: Copy + Default> Reading<T> {
+    /// A reading the device gave at `timestamp`.
+    pub fn ok(value: T, timestamp: Duration) -> Self {
+        Self { value, timestamp, error: None }
+    }
+
     /// From a device's answer.
     pub fn from_result<E: exo_hal::Error>(r: Result<Stamped<T>, E>) -> Self {
         match r {
-            Ok(s) => Self { value: s.value, timestamp: s.timestamp, status: 0 },
-            Err(e) => Self { value: T::default(), timestamp: Duration::ZERO, status: crate::record::sensor::status_code(Some(e.kind())) },
+            Ok(s) => Self::ok(s.value, s.timestamp),
+            Err(e) => Self { value: T::default(), timestamp: Duration::ZERO, error: Some(e.kind()) },
         }
     }
 }
@@ -53,12 +102,30 @@ pub struct SensorFrame {
     pub actuator: Reading<ActuatorState>,
 }
 
-fn device_bits(status: u8) -> u32 {
-    match status {
-        0 => 0,
-        // Timeout, disconnected, bus off: the sensor is gone.
-        1 | 2 | 5 => fault::SENSOR_LOST,
-        _ => fault::IMPLAUSIBLE_SENSOR,
+/// A reading's device status as records and the loop link store it ([`DeviceStatus`]).
+pub(crate) fn status_code<T>(r: &Reading<T>) -> u8 {
+    u8::from(DeviceStatus::from(r.error))
+}
+
+/// The error kind of a stored device status; an unknown code reads as [`ErrorKind::Other`].
+pub(crate) fn error_of_status(code: u8) -> Option<ErrorKind> {
+    match DeviceStatus::try_from(code) {
+        Ok(DeviceStatus::Answered) => None,
+        Ok(DeviceStatus::Timeout) => Some(ErrorKind::Timeout),
+        Ok(DeviceStatus::Disconnected) => Some(ErrorKind::Disconnected),
+        Ok(DeviceStatus::OutOfRange) => Some(ErrorKind::OutOfRange),
+        Ok(DeviceStatus::Protocol) => Some(ErrorKind::Protocol),
+        Ok(DeviceStatus::BusOff) => Some(ErrorKind::BusOff),
+        Ok(DeviceStatus::Other) | Err(_) => Some(ErrorKind::Other),
+    }
+}
+
+fn device_bits(error: Option<ErrorKind>) -> u32 {
+    match error {
+        None => 0,
+        // The sensor is gone.
+        Some(ErrorKind::Timeout | ErrorKind::Disconnected | ErrorKind::BusOff) => fault::SENSOR_LOST,
+        Some(_) => fault::IMPLAUSIBLE_SENSOR,
     }
 }
 
@@ -72,13 +139,13 @@ fn check_bits<T: exo_hal::check::Finite + Copy>(r: &Reading<T>, now: Duration, m
 
 /// Fault bits of one reading: the device's error, else NaN, stale or future-dated.
 pub(crate) fn reading_bits<T: exo_hal::check::Finite + Copy>(r: &Reading<T>, now: Duration, max_age: Duration) -> u32 {
-    if r.status != 0 { device_bits(r.status) } else { check_bits(r, now, max_age) }
+    if r.error.is_some() { device_bits(r.error) } else { check_bits(r, now, max_age) }
 }
 
 /// The checks' state (last accepted values, repeat counters).
 #[derive(Debug, Clone)]
 pub struct SensorChecks {
-    settings: ChecksConfig,
+    settings: CheckSettings,
     max_age: Duration,
     imu_jump: [JumpDetector<EulerYpr>; 4],
     imu_stuck: [StuckDetector<EulerYpr>; 4],
@@ -90,19 +157,19 @@ pub struct SensorChecks {
     over_tension_n: f64,
     /// Whether the motor was enabled on the last tick ([`Self::set_motor_enabled`]).
     motor_enabled: bool,
-    /// Which sensor raised the last fault (index of [`crate::record::sensor::NAMES`]).
+    /// Which sensor raised the last fault (index of [`exo_record::sensor::NAMES`]).
     last_culprit: Option<usize>,
 }
 
 impl SensorChecks {
     /// Checks with the `[checks]` thresholds; a measured tension above `over_tension_n` is an
     /// actuator fault.
-    pub fn new(settings: ChecksConfig, over_tension_n: f64) -> Self {
+    pub fn new(settings: CheckSettings, over_tension_n: f64) -> Self {
         Self {
             settings,
             over_tension_n,
             motor_enabled: true,
-            max_age: Duration::from_secs_f64(settings.max_age_ms / 1e3),
+            max_age: settings.max_age(),
             imu_jump: [JumpDetector::new(settings.imu_jump_deg); 4],
             imu_stuck: [StuckDetector::new(settings.imu_stuck_ticks); 4],
             wrench_jump: [JumpDetector::new(settings.wrench_jump); 12],
@@ -118,7 +185,7 @@ impl SensorChecks {
         *self = Self::new(self.settings, self.over_tension_n);
     }
 
-    /// The sensor that raised the last fault, by index of [`crate::record::sensor::NAMES`].
+    /// The sensor that raised the last fault, by index of [`exo_record::sensor::NAMES`].
     pub fn last_culprit(&self) -> Option<usize> {
         self.last_culprit
     }
@@ -159,10 +226,10 @@ impl SensorChecks {
             note(&mut self.last_culprit, bits, k, &mut all);
         }
         for (j, r) in [frame.wrench_front, frame.wrench_rear].iter().enumerate() {
-            let mut bits = device_bits(r.status);
+            let mut bits = device_bits(r.error);
             if bits == 0 {
                 let w = exo_core::kinematics::Wrench::from_column_slice(&r.value);
-                bits = check_bits(&Reading { value: w, timestamp: r.timestamp, status: 0 }, now, self.max_age);
+                bits = check_bits(&Reading::ok(w, r.timestamp), now, self.max_age);
             }
             if bits == 0 {
                 let mut bad = self.wrench_stuck[j].update(r.value);
@@ -197,7 +264,7 @@ impl SensorChecks {
         }
         note(&mut self.last_culprit, bits, 6, &mut all);
         let a = &frame.actuator;
-        let bits = if a.status != 0 || !a.value.faults.is_empty() { fault::ACTUATOR } else { 0 };
+        let bits = if a.error.is_some() || !a.value.faults.is_empty() { fault::ACTUATOR } else { 0 };
         note(&mut self.last_culprit, bits, 7, &mut all);
         all
     }
@@ -211,18 +278,18 @@ mod tests {
     fn good(t: Duration) -> SensorFrame {
         let mut f = SensorFrame { now: t, ..SensorFrame::default() };
         for (k, imu) in f.imus.iter_mut().enumerate() {
-            *imu = Reading { value: EulerYpr::new(10.0 + k as f64, 1.0 + t.as_secs_f64(), 2.0), timestamp: t, status: 0 };
+            *imu = Reading { value: EulerYpr::new(10.0 + k as f64, 1.0 + t.as_secs_f64(), 2.0), timestamp: t, error: None };
         }
-        f.wrench_front = Reading { value: [0.0, 0.0, 300.0, 0.0, 0.0, 0.0], timestamp: t, status: 0 };
+        f.wrench_front = Reading { value: [0.0, 0.0, 300.0, 0.0, 0.0, 0.0], timestamp: t, error: None };
         f.wrench_rear = f.wrench_front;
-        f.load_cell = Reading { value: 5.0, timestamp: t, status: 0 };
-        f.actuator = Reading { value: ActuatorState::default(), timestamp: t, status: 0 };
+        f.load_cell = Reading { value: 5.0, timestamp: t, error: None };
+        f.actuator = Reading { value: ActuatorState::default(), timestamp: t, error: None };
         f
     }
 
     #[test]
     fn each_kind_of_bad_reading_raises_its_bit() {
-        let mut c = SensorChecks::new(ChecksConfig::default(), 216.0);
+        let mut c = SensorChecks::new(CheckSettings::default(), 216.0);
         let t = Duration::from_millis(100);
         assert_eq!(c.check(&good(t)), 0);
         let mut f = good(t + Duration::from_millis(10));
@@ -233,7 +300,7 @@ mod tests {
         f.load_cell.timestamp = Duration::from_millis(50);
         assert_eq!(c.check(&f), fault::STALE_SENSOR);
         let mut f = good(t + Duration::from_millis(30));
-        f.wrench_rear.status = 1;
+        f.wrench_rear.error = Some(ErrorKind::Timeout);
         assert_eq!(c.check(&f), fault::SENSOR_LOST);
         let mut f = good(t + Duration::from_millis(40));
         f.wrench_front.value[2] += 1000.0;
@@ -249,7 +316,7 @@ mod tests {
 
     #[test]
     fn a_frozen_imu_is_flagged() {
-        let mut c = SensorChecks::new(ChecksConfig::default(), 216.0);
+        let mut c = SensorChecks::new(CheckSettings::default(), 216.0);
         let mut f = good(Duration::from_millis(10));
         let mut bits = 0;
         for k in 0..6u64 {

@@ -1,6 +1,14 @@
-//! The device configuration (issue 6, item 1): one TOML file per device, parsed with serde
-//! (`deny_unknown_fields` everywhere) and then validated key by key. Every error names the key
-//! and, for a number, the allowed range: `law.mfac.w_r = 1.5 is outside [0, 1]`.
+//! The device configuration: one TOML file per device, read by serde into typed settings
+//! (`deny_unknown_fields` everywhere, every closed set an enum, every `[[sim.faults]]` entry a
+//! typed fault) and then checked key by key. Every error names the key and, for a number, the
+//! allowed range: `law.mfac.w_r = 1.5 is outside [0, 1]`; a value outside a closed set names
+//! the key and lists the set: `law.kind: unknown variant `pid`, expected one of ...`.
+//!
+//! Each part of the file is the settings type of the module that uses it (`[checks]` is
+//! [`CheckSettings`], `[force_loop]` [`ForceLoopSettings`], `[realtime]` [`RealtimeSettings`],
+//! `[calibration]` [`CalibrationSettings`], `[sim]` `exo_sim::SimSettings`); this module owns the
+//! file, the sections only the runner reads, and the cross-key rules, and hands the control tick
+//! its [`TickSettings`]. The MFAC defaults are exo-mfac's ([`MfacSettingsBuilder::default`]).
 //!
 //! Keys with a default are documented in `config/example.toml` (each says "default: ..."); the
 //! others are required and their absence is an error naming them. Relative paths resolve
@@ -9,14 +17,28 @@
 
 use std::path::{Path, PathBuf};
 
+use exo_core::fatigue::FatigueParams;
+use exo_gpr::FallbackPolicy;
+use exo_mfac::{ForceLimits, MfacSettingsBuilder};
+use exo_record::{Law, LawCode, MAX_HORIZON};
+use exo_sim::{Pace, SimSettings};
 use serde::Deserialize;
+
+use crate::checks::CheckSettings;
+use crate::force_loop::ForceLoopSettings;
+use crate::realtime::RealtimeSettings;
+use crate::tick::{CONTROL_PERIOD, CalibrationSettings, GprStd, OVER_TENSION, TickSettings};
 
 /// The bundled default configuration (`config/default.toml`): the simulated S1, static squat,
 /// MFAC, the bundled GPR model.
 pub const DEFAULT_CONFIG: &str = include_str!("../../../config/default.toml");
-/// The model path the default configuration names; `exo-controller` embeds that file and uses
-/// the embedded copy when it runs the embedded default.
+/// The model path the default configuration names; the binaries embed that file
+/// ([`DEFAULT_GPR_MODEL`]) and use the embedded copy when they run the embedded default.
 pub const DEFAULT_GPR_MODEL_PATH: &str = "../models/s1-default.gpr.json";
+/// The bundled GPR model (`models/s1-default.gpr.json`, trained by `exo-train` on simulated S1).
+pub const DEFAULT_GPR_MODEL: &str = include_str!("../../../models/s1-default.gpr.json");
+/// Largest queue of the log writer a configuration may ask for.
+pub const MAX_LOG_QUEUE: u32 = exo_log::MAX_QUEUE_CAPACITY as u32;
 
 /// A configuration that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -31,10 +53,15 @@ pub enum ConfigError {
         #[source]
         source: std::io::Error,
     },
-    /// Not TOML, an unknown key, a missing key or a value of the wrong type (toml's message
-    /// names the key and the line).
-    #[error("config: {0}")]
-    Parse(String),
+    /// Not TOML, an unknown key, a missing key, a value of the wrong type or outside its closed
+    /// set (`key` is the dotted path where serde stopped; toml's message names the line).
+    #[error("config: {}{message}", if key.is_empty() || key == "." { String::new() } else { format!("{key}: ") })]
+    Parse {
+        /// The dotted key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A number outside its allowed range.
     #[error("config: {key} = {value} is outside {allowed}")]
     OutOfRange {
@@ -55,6 +82,20 @@ pub enum ConfigError {
         /// What is allowed.
         allowed: String,
     },
+    /// A key that another key's value requires.
+    #[error("config: missing key {key} (required by {because})")]
+    Missing {
+        /// The dotted key.
+        key: &'static str,
+        /// The key and value that require it.
+        because: &'static str,
+    },
+    /// A `[sim]` value.
+    #[error("config: {0}")]
+    Sim(#[from] exo_sim::SimSettingsError),
+    /// MFAC refuses its settings as a whole (a combination of keys).
+    #[error("config: [law.mfac] with [subject] and [limits]: {0}")]
+    Mfac(#[source] exo_mfac::SettingsError),
     /// A feature named by the config that this build does not have yet.
     #[error("config: {key} = {value:?} is not available yet: {reason}")]
     NotAvailable {
@@ -95,6 +136,13 @@ fn invalid(key: &str, value: &str, allowed: &str) -> ConfigError {
     ConfigError::Invalid { key: key.to_owned(), value: value.to_owned(), allowed: allowed.to_owned() }
 }
 
+fn check_name(key: &str, name: &str) -> Result<(), ConfigError> {
+    if name.is_empty() || name.len() > 64 || !name.chars().all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c)) {
+        return Err(invalid(key, name, "1-64 characters of [A-Za-z0-9_.-]"));
+    }
+    Ok(())
+}
+
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -102,22 +150,22 @@ pub struct Config {
     /// `[device]`.
     pub device: DeviceConfig,
     /// `[sim]`: required when `device.backend = "sim"`.
-    pub sim: Option<SimSection>,
+    pub sim: Option<SimSettings>,
     /// `[subject]`.
     pub subject: SubjectConfig,
     /// `[calibration]`.
     #[serde(default)]
-    pub calibration: CalibrationConfig,
+    pub calibration: CalibrationSettings,
     /// `[law]`.
     pub law: LawConfig,
     /// `[limits]`.
     pub limits: LimitsConfig,
     /// `[force_loop]`.
     #[serde(default)]
-    pub force_loop: ForceLoopConfig,
+    pub force_loop: ForceLoopSettings,
     /// `[checks]`.
     #[serde(default)]
-    pub checks: ChecksConfig,
+    pub checks: CheckSettings,
     /// `[run]`.
     #[serde(default)]
     pub run: RunConfig,
@@ -129,10 +177,33 @@ pub struct Config {
     pub ipc: IpcConfig,
     /// `[realtime]`.
     #[serde(default)]
-    pub realtime: RealtimeConfig,
+    pub realtime: RealtimeSettings,
     /// Directory relative paths resolve against (not a key: set by the loader).
     #[serde(skip)]
     pub base_dir: PathBuf,
+}
+
+/// Where the device's sensors and actuator are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// The simulated wearer and Exo-Muscle of `[sim]`.
+    Sim,
+    /// Serial-line devices (reserved for the hardware drivers).
+    Serial,
+    /// CAN devices (reserved for the hardware drivers).
+    Can,
+}
+
+impl Backend {
+    /// The name in the file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sim => "sim",
+            Self::Serial => "serial",
+            Self::Can => "can",
+        }
+    }
 }
 
 /// `[device]`.
@@ -142,56 +213,27 @@ pub struct DeviceConfig {
     /// Name of the device (IPC service name, log metadata).
     pub name: String,
     /// `sim` (now); `serial` and `can` are reserved.
-    pub backend: String,
+    pub backend: Backend,
 }
 
-/// `[sim]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SimSection {
-    /// Preset `s1`, `s2`, `s3`, or `custom` with `height_m` and `mass_kg`.
-    pub subject: String,
-    /// Height for a custom subject, m.
-    pub height_m: Option<f64>,
-    /// Mass for a custom subject, kg.
-    pub mass_kg: Option<f64>,
-    /// The motion (`static_squat`, `periodic_squat`, `stair_stepping`, `m1`...`m4`, `stand`).
-    pub motion: String,
-    /// Seed of every random choice. Default 0.
-    #[serde(default)]
-    pub seed: u64,
-    /// `fast` (as fast as possible, lock-step) or `realtime` (threads on the wall clock).
-    /// Default `fast`.
-    #[serde(default = "default_pace")]
-    pub pace: String,
-    /// Faults by time. Default none.
-    #[serde(default)]
-    pub faults: Vec<FaultConfig>,
+/// Where the subject's leg model comes from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LegSource {
+    /// The simulated subject's scaled template (`urdf = "sim"`).
+    Sim,
+    /// A URDF file (relative to the config file's directory).
+    File(String),
 }
 
-fn default_pace() -> String {
-    "fast".to_owned()
-}
-
-/// One `[[sim.faults]]` entry.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FaultConfig {
-    /// `imu.thigh`, `imu.calf`, `imu.rear_shoe`, `imu.front_shoe`, `wrench.front`,
-    /// `wrench.rear`, `load_cell` or `actuator`.
-    pub target: String,
-    /// Sensors: `timeout`, `disconnected`, `nan`, `freeze_timestamp`, `freeze_value`, `spike`,
-    /// `late`. Actuator: `unresponsive`, or a flag name (`over_current`, `over_temperature`,
-    /// `following_error`, `position_limit`, `under_voltage`, `drive`).
-    pub kind: String,
-    /// Start, s of simulated time.
-    pub start_s: f64,
-    /// Length, s; absent: to the end.
-    pub duration_s: Option<f64>,
-    /// Spike magnitude (deg of yaw, N). Default 100.
-    pub magnitude: Option<f64>,
-    /// Late delay, ms. Default 50.
-    pub delay_ms: Option<f64>,
+impl<'de> Deserialize<'de> for LegSource {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        match text.as_str() {
+            "" => Err(serde::de::Error::custom("expected \"sim\" or a URDF file path, got an empty string")),
+            "sim" => Ok(Self::Sim),
+            _ => Ok(Self::File(text)),
+        }
+    }
 }
 
 /// `[subject]`.
@@ -199,7 +241,7 @@ pub struct FaultConfig {
 #[serde(deny_unknown_fields)]
 pub struct SubjectConfig {
     /// `sim` (the scaled template of the simulated subject) or a URDF file path.
-    pub urdf: String,
+    pub urdf: LegSource,
     /// The GPR model file (exo-gpr-model JSON).
     pub gpr_model: String,
     /// Fatigue coefficient C_f of eq 8, calibrated per subject.
@@ -215,8 +257,8 @@ pub struct SubjectConfig {
     /// Largest GPR predictive std accepted; absent: no std test. Default none.
     pub gpr_max_std: Option<f64>,
     /// `exact` (the model's own std) or `mean_only` (no std: cheaper). Default `exact`.
-    #[serde(default = "default_gpr_std")]
-    pub gpr_std: String,
+    #[serde(default)]
+    pub gpr_std: GprStd,
 }
 
 fn default_recovery() -> f64 {
@@ -225,46 +267,42 @@ fn default_recovery() -> f64 {
 fn default_box_margin() -> f64 {
     0.1
 }
-fn default_gpr_std() -> String {
-    "exact".to_owned()
-}
 
-/// `[calibration]`.
+/// `[law]` as written: the law's kind, the constant law's fraction, MFAC's weights.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct CalibrationConfig {
-    /// Settling time before samples are taken, s. Default 0.2.
-    #[serde(default = "default_settle")]
-    pub settle_s: f64,
-    /// Upright standing averaged to zero the IMUs, s. Default 0.7.
-    #[serde(default = "default_cal_seconds")]
-    pub seconds: f64,
-}
-
-fn default_settle() -> f64 {
-    0.2
-}
-fn default_cal_seconds() -> f64 {
-    0.7
-}
-
-impl Default for CalibrationConfig {
-    fn default() -> Self {
-        Self { settle_s: default_settle(), seconds: default_cal_seconds() }
-    }
-}
-
-/// `[law]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LawConfig {
-    /// `none`, `constant` or `mfac`.
-    pub kind: String,
-    /// `[law.constant]`; required when `kind = "constant"`.
-    pub constant: Option<ConstantConfig>,
-    /// `[law.mfac]`. Default: every MFAC default.
+struct LawSection {
+    kind: LawCode,
+    constant: Option<ConstantConfig>,
     #[serde(default)]
+    mfac: MfacConfig,
+}
+
+/// `[law]`: the start-up law, typed (`kind = "constant"` comes with its fraction), and MFAC's
+/// settings (used when the law is MFAC, or switched to it).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(try_from = "LawSection")]
+pub struct LawConfig {
+    /// The law at start-up.
+    pub law: Law,
+    /// `[law.mfac]`.
     pub mfac: MfacConfig,
+}
+
+impl TryFrom<LawSection> for LawConfig {
+    type Error = &'static str;
+
+    fn try_from(s: LawSection) -> Result<Self, Self::Error> {
+        let law = match s.kind {
+            LawCode::None => Law::None,
+            LawCode::Mfac => Law::Mfac,
+            LawCode::Constant => {
+                let c = s.constant.ok_or("missing key law.constant.fraction (required by law.kind = \"constant\")")?;
+                Law::Constant { fraction: c.fraction }
+            }
+        };
+        Ok(Self { law, mfac: s.mfac })
+    }
 }
 
 /// `[law.constant]`.
@@ -275,66 +313,41 @@ pub struct ConstantConfig {
     pub fraction: f64,
 }
 
-/// `[law.mfac]`: eqs 19-30.
+/// `[law.mfac]`: the weights and bounds of eqs 19-30 a device sets; the rest of MFAC's settings
+/// come from `[subject]`, `[limits]` and exo-mfac's defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct MfacConfig {
-    /// Horizon N. Default 10.
-    #[serde(default = "d_horizon")]
+    /// Horizon N, [1, 64]. Default: exo-mfac's (10).
     pub horizon: u32,
-    /// Fatigue-suppression weight w_r of eq 29, [0, 1]. Default 0.5.
-    #[serde(default = "d_w_r")]
+    /// Fatigue-suppression weight w_r of eq 29, [0, 1]. Default: exo-mfac's (0.5).
     pub w_r: f64,
-    /// Bounds of w_r for the IPC command. Defaults 0 and 1.
-    #[serde(default = "d_zero")]
+    /// Lowest w_r an IPC command may set. Default 0.
     pub w_r_min: f64,
-    /// Upper bound of w_r for the IPC command. Default 1.
-    #[serde(default = "d_one")]
+    /// Highest w_r an IPC command may set. Default 1.
     pub w_r_max: f64,
-    /// Overall weight W. Default 1.
-    #[serde(default = "d_one")]
+    /// Overall weight W. Default: exo-mfac's (1).
     pub w: f64,
-    /// Largest assistance level p. Default 0.3.
-    #[serde(default = "d_p_max")]
+    /// Largest assistance level p. Default: exo-mfac's (0.3).
     pub p_max: f64,
-    /// Fatigue ceiling V_m. Default 1.
-    #[serde(default = "d_one")]
+    /// Fatigue ceiling V_m. Default: exo-mfac's (1).
     pub v_m: f64,
-    /// Gauss-Newton iterations cap. Default 20.
-    #[serde(default = "d_max_iter")]
+    /// Gauss-Newton iterations cap. Default: exo-mfac's (20).
     pub max_iterations: u32,
-}
-
-fn d_horizon() -> u32 {
-    10
-}
-fn d_w_r() -> f64 {
-    0.5
-}
-fn d_zero() -> f64 {
-    0.0
-}
-fn d_one() -> f64 {
-    1.0
-}
-fn d_p_max() -> f64 {
-    0.3
-}
-fn d_max_iter() -> u32 {
-    20
 }
 
 impl Default for MfacConfig {
     fn default() -> Self {
+        let d = MfacSettingsBuilder::default();
         Self {
-            horizon: d_horizon(),
-            w_r: d_w_r(),
+            horizon: u32::try_from(d.horizon).unwrap_or(u32::MAX),
+            w_r: d.w_r,
             w_r_min: 0.0,
             w_r_max: 1.0,
-            w: 1.0,
-            p_max: d_p_max(),
-            v_m: 1.0,
-            max_iterations: d_max_iter(),
+            w: d.w,
+            p_max: d.p_max,
+            v_m: d.v_m,
+            max_iterations: d.max_iterations,
         }
     }
 }
@@ -351,278 +364,60 @@ pub struct LimitsConfig {
     pub df_max: f64,
 }
 
-/// `[force_loop]`: the 1 kHz PI of Fig. 6.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ForceLoopConfig {
-    /// Proportional gain, m/N. Default 2.5e-5.
-    #[serde(default = "d_kp")]
-    pub kp: f64,
-    /// Integral gain, m/(N s). Default 4e-3.
-    #[serde(default = "d_ki")]
-    pub ki: f64,
-    /// Largest lead of the set-point over the measured position, m. Default 0.01.
-    #[serde(default = "d_lead")]
-    pub max_lead: f64,
-    /// Drum travel, m. Defaults -0.25 and 0.25.
-    #[serde(default = "d_pos_min")]
-    pub position_min: f64,
-    /// Upper drum travel, m. Default 0.25.
-    #[serde(default = "d_pos_max")]
-    pub position_max: f64,
-    /// Feed the tendon path's rate forward. Default true.
-    #[serde(default = "d_true")]
-    pub velocity_feedforward: bool,
-}
-
-fn d_kp() -> f64 {
-    2.5e-5
-}
-fn d_ki() -> f64 {
-    4.0e-3
-}
-fn d_lead() -> f64 {
-    0.01
-}
-fn d_pos_min() -> f64 {
-    -0.25
-}
-fn d_pos_max() -> f64 {
-    0.25
-}
-fn d_true() -> bool {
-    true
-}
-
-impl Default for ForceLoopConfig {
-    fn default() -> Self {
-        Self {
-            kp: d_kp(),
-            ki: d_ki(),
-            max_lead: d_lead(),
-            position_min: d_pos_min(),
-            position_max: d_pos_max(),
-            velocity_feedforward: true,
-        }
-    }
-}
-
-/// `[checks]`: plausibility thresholds of [`crate::checks`].
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ChecksConfig {
-    /// Oldest usable reading, ms. Default 20.
-    #[serde(default = "d_max_age")]
-    pub max_age_ms: f64,
-    /// Largest IMU angle step between control ticks, deg. Default 30.
-    #[serde(default = "d_imu_jump")]
-    pub imu_jump_deg: f64,
-    /// Largest wrench step between control ticks (any component, N or N m). Default 300.
-    #[serde(default = "d_wrench_jump")]
-    pub wrench_jump: f64,
-    /// Largest load cell step between control ticks, N. Default 60.
-    #[serde(default = "d_lc_jump")]
-    pub load_cell_jump_n: f64,
-    /// Plausible load cell range, N: [-load_cell_max_n / 10, load_cell_max_n]. Default 400.
-    #[serde(default = "d_lc_max")]
-    pub load_cell_max_n: f64,
-    /// Plausible wrench range (any component). Default 2000.
-    #[serde(default = "d_wrench_max")]
-    pub wrench_max: f64,
-    /// Consecutive identical IMU readings that mean a frozen IMU. Default 5.
-    #[serde(default = "d_stuck")]
-    pub imu_stuck_ticks: u32,
-    /// Consecutive identical wrench or load cell readings that mean a frozen sensor (they are
-    /// quantized, so they may repeat for a few ticks at rest). Default 25.
-    #[serde(default = "d_value_stuck")]
-    pub value_stuck_ticks: u32,
-}
-
-fn d_value_stuck() -> u32 {
-    25
-}
-
-fn d_max_age() -> f64 {
-    20.0
-}
-fn d_imu_jump() -> f64 {
-    30.0
-}
-fn d_wrench_jump() -> f64 {
-    300.0
-}
-fn d_lc_jump() -> f64 {
-    60.0
-}
-fn d_lc_max() -> f64 {
-    400.0
-}
-fn d_wrench_max() -> f64 {
-    2000.0
-}
-fn d_stuck() -> u32 {
-    5
-}
-
-impl Default for ChecksConfig {
-    fn default() -> Self {
-        Self {
-            max_age_ms: d_max_age(),
-            imu_jump_deg: d_imu_jump(),
-            wrench_jump: d_wrench_jump(),
-            load_cell_jump_n: d_lc_jump(),
-            load_cell_max_n: d_lc_max(),
-            wrench_max: d_wrench_max(),
-            imu_stuck_ticks: d_stuck(),
-            value_stuck_ticks: d_value_stuck(),
-        }
-    }
-}
-
 /// `[run]`: when a session ends.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct RunConfig {
     /// Longest session, s. Default 600.
-    #[serde(default = "d_duration")]
     pub duration_s: f64,
-    /// End the session (orderly stop) when the estimated V reaches this; 1: never (V < 1).
+    /// End the session (orderly stop) when the estimated V reaches this; absent or 1: never.
     /// Default 0.8.
-    #[serde(default = "d_stop_v")]
     pub stop_at_fatigue: Option<f64>,
-}
-
-fn d_duration() -> f64 {
-    600.0
-}
-#[allow(clippy::unnecessary_wraps)]
-fn d_stop_v() -> Option<f64> {
-    Some(0.8)
 }
 
 impl Default for RunConfig {
     fn default() -> Self {
-        Self { duration_s: d_duration(), stop_at_fatigue: d_stop_v() }
+        Self { duration_s: 600.0, stop_at_fatigue: Some(0.8) }
     }
 }
 
 /// `[logging]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct LoggingConfig {
     /// Write an MCAP log. Default true.
-    #[serde(default = "d_true")]
     pub enabled: bool,
     /// The MCAP file (relative: against the current directory, not the config's, so the
     /// session lands where it was started). Default `exo-session.mcap`.
-    #[serde(default = "d_log_path")]
     pub path: String,
     /// Slots of the log queue. Default 4096.
-    #[serde(default = "d_queue")]
     pub queue_capacity: u32,
     /// Longest time between flushes, s. Default 1.
-    #[serde(default = "d_one")]
     pub flush_period_s: f64,
-}
-
-fn d_log_path() -> String {
-    "exo-session.mcap".to_owned()
-}
-fn d_queue() -> u32 {
-    4096
 }
 
 impl Default for LoggingConfig {
     fn default() -> Self {
-        Self { enabled: true, path: d_log_path(), queue_capacity: d_queue(), flush_period_s: 1.0 }
+        Self { enabled: true, path: "exo-session.mcap".to_owned(), queue_capacity: 4096, flush_period_s: 1.0 }
     }
 }
 
 /// `[ipc]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct IpcConfig {
     /// Publish the state and serve commands over iceoryx2. Default false.
-    #[serde(default)]
     pub enabled: bool,
     /// Service device name. Default: `device.name`.
     pub device: Option<String>,
     /// Service name prefix (`<prefix>/<device>/state`, `.../command`). Default `exo`.
-    #[serde(default = "d_ipc_prefix")]
     pub prefix: String,
 }
 
 impl Default for IpcConfig {
     fn default() -> Self {
-        Self { enabled: false, device: None, prefix: d_ipc_prefix() }
+        Self { enabled: false, device: None, prefix: exo_ipc::DEFAULT_PREFIX.to_owned() }
     }
-}
-
-fn d_ipc_prefix() -> String {
-    crate::ipc::DEFAULT_PREFIX.to_owned()
-}
-
-
-/// `[realtime]`: the threaded executor's scheduling.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RealtimeConfig {
-    /// Ask for SCHED_FIFO. Default true.
-    #[serde(default = "d_true")]
-    pub sched_fifo: bool,
-    /// SCHED_FIFO priority of the control thread, 1-99. Default 80.
-    #[serde(default = "d_ctrl_prio")]
-    pub control_priority: u32,
-    /// SCHED_FIFO priority of the force thread, 1-99. Default 90.
-    #[serde(default = "d_force_prio")]
-    pub force_priority: u32,
-    /// mlockall(MCL_CURRENT | MCL_FUTURE). Default true.
-    #[serde(default = "d_true")]
-    pub lock_memory: bool,
-    /// CPU of the control thread; absent: any. Default none.
-    pub control_cpu: Option<u32>,
-    /// CPU of the force thread; absent: any. Default none.
-    pub force_cpu: Option<u32>,
-}
-
-fn d_ctrl_prio() -> u32 {
-    80
-}
-fn d_force_prio() -> u32 {
-    90
-}
-
-impl Default for RealtimeConfig {
-    fn default() -> Self {
-        Self {
-            sched_fifo: true,
-            control_priority: d_ctrl_prio(),
-            force_priority: d_force_prio(),
-            lock_memory: true,
-            control_cpu: None,
-            force_cpu: None,
-        }
-    }
-}
-
-/// Which assistance law.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum LawKind {
-    /// Pretension only.
-    None,
-    /// A constant fraction.
-    Constant(f64),
-    /// MFAC.
-    Mfac,
-}
-
-/// The simulated-run pace.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Pace {
-    /// Lock-step, as fast as possible.
-    Fast,
-    /// Threads on the monotonic clock.
-    Realtime,
 }
 
 impl Config {
@@ -641,7 +436,10 @@ impl Config {
 
     /// Parses and validates TOML text; relative paths resolve against `base_dir`.
     pub fn from_toml_str(text: &str, base_dir: &Path) -> Result<Self, ConfigError> {
-        let mut config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string().trim_end().to_owned()))?;
+        let parse_error = |key: String, e: toml::de::Error| ConfigError::Parse { key, message: e.to_string().trim_end().to_owned() };
+        let deserializer = toml::Deserializer::parse(text).map_err(|e| parse_error(String::new(), e))?;
+        let mut config: Config =
+            serde_path_to_error::deserialize(deserializer).map_err(|e| parse_error(e.path().to_string(), e.into_inner()))?;
         config.base_dir = base_dir.to_path_buf();
         config.validate()?;
         Ok(config)
@@ -653,46 +451,84 @@ impl Config {
         if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
     }
 
-    /// The law of `[law]`.
-    pub fn law_kind(&self) -> LawKind {
-        match self.law.kind.as_str() {
-            "constant" => LawKind::Constant(self.law.constant.map_or(0.0, |c| c.fraction)),
-            "mfac" => LawKind::Mfac,
-            _ => LawKind::None,
+    /// The law at start-up.
+    pub fn law(&self) -> Law {
+        self.law.law
+    }
+
+    /// The pace of a simulated run (fast without a `[sim]` section).
+    pub fn pace(&self) -> Pace {
+        self.sim.as_ref().map_or(Pace::Fast, |s| s.pace)
+    }
+
+    /// The force limits of `[limits]` (validated: always `Ok` on a loaded configuration).
+    pub fn force_limits(&self) -> Result<ForceLimits, ConfigError> {
+        let l = &self.limits;
+        ForceLimits::new(l.f_min, l.f_max, l.df_max).map_err(ConfigError::Mfac)
+    }
+
+    /// MFAC's settings: `[law.mfac]` over exo-mfac's defaults, with the subject's fatigue
+    /// parameters, the limits and the control period.
+    pub fn mfac_settings(&self) -> MfacSettingsBuilder {
+        let m = &self.law.mfac;
+        let l = &self.limits;
+        MfacSettingsBuilder {
+            horizon: m.horizon as usize,
+            dt: CONTROL_PERIOD,
+            c_f: Some(self.subject.c_f),
+            r: self.subject.recovery_rate,
+            m_th: Some(self.subject.m_th),
+            v_m: m.v_m,
+            w_r: m.w_r,
+            w: m.w,
+            p_max: m.p_max,
+            f_min: l.f_min,
+            f_max: l.f_max,
+            df_max: l.df_max,
+            max_iterations: m.max_iterations,
+            ..MfacSettingsBuilder::default()
         }
     }
 
-    /// The pace of a simulated run.
-    pub fn pace(&self) -> Pace {
-        match self.sim.as_ref().map(|s| s.pace.as_str()) {
-            Some("realtime") => Pace::Realtime,
-            _ => Pace::Fast,
-        }
+    /// The control tick's settings.
+    pub fn tick_settings(&self) -> Result<TickSettings, ConfigError> {
+        let s = &self.subject;
+        let fatigue = FatigueParams::new(s.c_f, s.recovery_rate, s.m_th).map_err(|e| ConfigError::OutOfRange {
+            key: "subject.c_f / recovery_rate / m_th".into(),
+            value: s.c_f,
+            allowed: e.to_string(),
+        })?;
+        Ok(TickSettings {
+            law: self.law(),
+            mfac: self.mfac_settings(),
+            w_r_range: (self.law.mfac.w_r_min, self.law.mfac.w_r_max),
+            limits: self.force_limits()?,
+            fatigue,
+            gpr_policy: FallbackPolicy { box_margin: s.gpr_box_margin, max_std: s.gpr_max_std },
+            gpr_std: s.gpr_std,
+            checks: self.checks,
+            calibration: self.calibration,
+            velocity_feedforward: self.force_loop.velocity_feedforward,
+        })
     }
 
     /// Checks every key; the first bad one is the error.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let d = &self.device;
-        if d.name.is_empty() || d.name.len() > 64 || !d.name.chars().all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c)) {
-            return Err(invalid("device.name", &d.name, "1-64 characters of [A-Za-z0-9_.-]"));
-        }
-        match d.backend.as_str() {
-            "sim" => {}
-            "serial" | "can" => {
+        check_name("device.name", &d.name)?;
+        match d.backend {
+            Backend::Sim => {}
+            Backend::Serial | Backend::Can => {
                 return Err(ConfigError::NotAvailable {
                     key: "device.backend".into(),
-                    value: d.backend.clone(),
+                    value: d.backend.name().into(),
                     reason: "the serial and CAN backends are reserved for the hardware drivers; use \"sim\"".into(),
                 });
             }
-            other => return Err(invalid("device.backend", other, "one of \"sim\" (\"serial\", \"can\" reserved)")),
         }
-        let sim = self.sim.as_ref().ok_or_else(|| ConfigError::Parse("missing section [sim] (required by device.backend = \"sim\")".into()))?;
+        let sim = self.sim.as_ref().ok_or(ConfigError::Missing { key: "[sim]", because: "device.backend = \"sim\"" })?;
         sim.validate()?;
         let s = &self.subject;
-        if s.urdf.is_empty() {
-            return Err(invalid("subject.urdf", &s.urdf, "\"sim\" or a URDF file path"));
-        }
         if s.gpr_model.is_empty() {
             return Err(invalid("subject.gpr_model", &s.gpr_model, "a model file path"));
         }
@@ -703,27 +539,23 @@ impl Config {
         if let Some(v) = s.gpr_max_std {
             open_range("subject.gpr_max_std", v, 0.0, 10.0)?;
         }
-        if !matches!(s.gpr_std.as_str(), "exact" | "mean_only") {
-            return Err(invalid("subject.gpr_std", &s.gpr_std, "\"exact\" or \"mean_only\""));
-        }
         range("calibration.settle_s", self.calibration.settle_s, 0.0, 0.5)?;
         open_range("calibration.seconds", self.calibration.seconds, 0.0, 10.0)?;
         let l = &self.limits;
         open_range("limits.f_min", l.f_min, 0.0, 100.0)?;
         if !(l.f_max.is_finite() && l.f_max > l.f_min && l.f_max <= 500.0) {
-            return Err(ConfigError::OutOfRange { key: "limits.f_max".into(), value: l.f_max, allowed: format!("(limits.f_min = {}, 500]", l.f_min) });
+            return Err(ConfigError::OutOfRange {
+                key: "limits.f_max".into(),
+                value: l.f_max,
+                allowed: format!("(limits.f_min = {}, 500]", l.f_min),
+            });
         }
         open_range("limits.df_max", l.df_max, 0.0, 500.0)?;
-        match self.law.kind.as_str() {
-            "none" | "mfac" => {}
-            "constant" => {
-                let c = self.law.constant.ok_or_else(|| ConfigError::Parse("missing key law.constant.fraction (required by law.kind = \"constant\")".into()))?;
-                range("law.constant.fraction", c.fraction, 0.0, 1.0)?;
-            }
-            other => return Err(invalid("law.kind", other, "one of \"none\", \"constant\", \"mfac\"")),
+        if let Law::Constant { fraction } = self.law() {
+            range("law.constant.fraction", fraction, 0.0, 1.0)?;
         }
         let m = &self.law.mfac;
-        int_range("law.mfac.horizon", i64::from(m.horizon), 1, crate::record::MAX_HORIZON as i64)?;
+        int_range("law.mfac.horizon", i64::from(m.horizon), 1, MAX_HORIZON as i64)?;
         range("law.mfac.w_r", m.w_r, 0.0, 1.0)?;
         range("law.mfac.w_r_min", m.w_r_min, 0.0, 1.0)?;
         range("law.mfac.w_r_max", m.w_r_max, m.w_r_min, 1.0)?;
@@ -732,6 +564,8 @@ impl Config {
         open_range("law.mfac.p_max", m.p_max, 0.0, 1.0)?;
         open_range("law.mfac.v_m", m.v_m, 0.0, 1.0)?;
         int_range("law.mfac.max_iterations", i64::from(m.max_iterations), 1, 1000)?;
+        // What the keys cannot say one by one (e.g. a horizon MFAC cannot predict over).
+        self.mfac_settings().build().map_err(ConfigError::Mfac)?;
         let f = &self.force_loop;
         range("force_loop.kp", f.kp, 0.0, 1.0)?;
         range("force_loop.ki", f.ki, 0.0, 10.0)?;
@@ -741,7 +575,11 @@ impl Config {
         open_range("force_loop.max_lead", f.max_lead, 0.0, 1.0)?;
         range("force_loop.position_min", f.position_min, -10.0, 10.0)?;
         if !(f.position_max.is_finite() && f.position_max > f.position_min && f.position_max <= 10.0) {
-            return Err(ConfigError::OutOfRange { key: "force_loop.position_max".into(), value: f.position_max, allowed: format!("(force_loop.position_min = {}, 10]", f.position_min) });
+            return Err(ConfigError::OutOfRange {
+                key: "force_loop.position_max".into(),
+                value: f.position_max,
+                allowed: format!("(force_loop.position_min = {}, 10]", f.position_min),
+            });
         }
         let c = &self.checks;
         range("checks.max_age_ms", c.max_age_ms, 1.0, 1000.0)?;
@@ -749,19 +587,19 @@ impl Config {
         open_range("checks.wrench_jump", c.wrench_jump, 0.0, 1e5)?;
         open_range("checks.load_cell_jump_n", c.load_cell_jump_n, 0.0, 1e4)?;
         open_range("checks.load_cell_max_n", c.load_cell_max_n, 0.0, 1e4)?;
-        let over = crate::tick::OVER_TENSION * self.limits.f_max;
+        let over = OVER_TENSION * l.f_max;
         if c.load_cell_max_n <= over {
             return Err(ConfigError::OutOfRange {
                 key: "checks.load_cell_max_n".into(),
                 value: c.load_cell_max_n,
-                allowed: format!("({over}, 10000]: above {} x limits.f_max, the over-tension fault", crate::tick::OVER_TENSION),
+                allowed: format!("({over}, 10000]: above {OVER_TENSION} x limits.f_max, the over-tension fault"),
             });
         }
-        if c.load_cell_jump_n < self.limits.df_max {
+        if c.load_cell_jump_n < l.df_max {
             return Err(ConfigError::OutOfRange {
                 key: "checks.load_cell_jump_n".into(),
                 value: c.load_cell_jump_n,
-                allowed: format!("[{}, 10000]: at least limits.df_max, or a commanded force step is a fault", self.limits.df_max),
+                allowed: format!("[{}, 10000]: at least limits.df_max, or a commanded force step is a fault", l.df_max),
             });
         }
         open_range("checks.wrench_max", c.wrench_max, 0.0, 1e5)?;
@@ -775,18 +613,13 @@ impl Config {
         if g.enabled && g.path.is_empty() {
             return Err(invalid("logging.path", &g.path, "a file path"));
         }
-        int_range("logging.queue_capacity", i64::from(g.queue_capacity), 16, crate::log::MAX_QUEUE_CAPACITY as i64)?;
+        int_range("logging.queue_capacity", i64::from(g.queue_capacity), 16, i64::from(MAX_LOG_QUEUE))?;
         // A crash loses at most about one flush period of log.
         range("logging.flush_period_s", g.flush_period_s, 0.01, 5.0)?;
-        if let Some(dev) = &self.ipc.device
-            && (dev.is_empty() || dev.len() > 64 || !dev.chars().all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c)))
-        {
-            return Err(invalid("ipc.device", dev, "1-64 characters of [A-Za-z0-9_.-]"));
+        if let Some(dev) = &self.ipc.device {
+            check_name("ipc.device", dev)?;
         }
-        let prefix = &self.ipc.prefix;
-        if prefix.is_empty() || prefix.len() > 64 || !prefix.chars().all(|c| c.is_ascii_alphanumeric() || "_.-".contains(c)) {
-            return Err(invalid("ipc.prefix", prefix, "1-64 characters of [A-Za-z0-9_.-]"));
-        }
+        check_name("ipc.prefix", &self.ipc.prefix)?;
         let r = &self.realtime;
         int_range("realtime.control_priority", i64::from(r.control_priority), 1, 99)?;
         int_range("realtime.force_priority", i64::from(r.force_priority), 1, 99)?;
@@ -804,45 +637,45 @@ impl Config {
     }
 }
 
-impl SimSection {
-    fn validate(&self) -> Result<(), ConfigError> {
-        match self.subject.as_str() {
-            "s1" | "s2" | "s3" => {}
-            "custom" => {
-                let h = self.height_m.ok_or_else(|| ConfigError::Parse("missing key sim.height_m (required by sim.subject = \"custom\")".into()))?;
-                let m = self.mass_kg.ok_or_else(|| ConfigError::Parse("missing key sim.mass_kg (required by sim.subject = \"custom\")".into()))?;
-                range("sim.height_m", h, 1.3, 2.2)?;
-                range("sim.mass_kg", m, 35.0, 150.0)?;
-            }
-            other => return Err(invalid("sim.subject", other, "one of \"s1\", \"s2\", \"s3\", \"custom\"")),
-        }
-        if exo_hal::sim::MotionKind::parse(&self.motion).is_none() {
-            return Err(invalid(
-                "sim.motion",
-                &self.motion,
-                "one of static_squat, periodic_squat, stair_stepping, m1, m2, m3, m4, stand",
-            ));
-        }
-        if !matches!(self.pace.as_str(), "fast" | "realtime") {
-            return Err(invalid("sim.pace", &self.pace, "\"fast\" or \"realtime\""));
-        }
-        for (i, f) in self.faults.iter().enumerate() {
-            let key = |k: &str| format!("sim.faults[{i}].{k}");
-            range(&key("start_s"), f.start_s, 0.0, 86_400.0)?;
-            if let Some(d) = f.duration_s {
-                open_range(&key("duration_s"), d, 0.0, 86_400.0)?;
-            }
-            if let Some(m) = f.magnitude {
-                range(&key("magnitude"), m, -1e4, 1e4)?;
-            }
-            if let Some(d) = f.delay_ms {
-                open_range(&key("delay_ms"), d, 0.0, 250.0)?;
-            }
-            crate::sim_backend::fault_target(f).map_err(|allowed| match allowed {
-                crate::sim_backend::FaultKeyError::Target(a) => invalid(&key("target"), &f.target, a),
-                crate::sim_backend::FaultKeyError::Kind(a) => invalid(&key("kind"), &f.kind, a),
-            })?;
-        }
-        Ok(())
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn with(section_edits: &str) -> Result<Config, ConfigError> {
+        Config::from_toml_str(&format!("{DEFAULT_CONFIG}\n{section_edits}"), Path::new("config"))
+    }
+
+    #[test]
+    fn the_bundled_default_is_typed_through_and_through() {
+        let c = Config::bundled_default().unwrap();
+        assert_eq!(c.device.backend, Backend::Sim);
+        assert_eq!(c.law(), Law::Mfac);
+        assert_eq!(c.pace(), Pace::Fast);
+        assert_eq!(c.subject.urdf, LegSource::Sim);
+        assert_eq!(c.subject.gpr_std, GprStd::Exact);
+        let t = c.tick_settings().unwrap();
+        assert_eq!(t.mfac.dt, CONTROL_PERIOD);
+        assert_eq!(t.limits.f_max(), c.limits.f_max);
+        t.mfac.build().unwrap();
+    }
+
+    #[test]
+    fn mfac_defaults_are_exo_mfacs() {
+        let d = MfacSettingsBuilder::default();
+        let m = MfacConfig::default();
+        assert_eq!((m.horizon as usize, m.w_r, m.w, m.p_max, m.v_m, m.max_iterations), (d.horizon, d.w_r, d.w, d.p_max, d.v_m, d.max_iterations));
+    }
+
+    #[test]
+    fn closed_sets_are_refused_with_the_key_and_the_set() {
+        let text = DEFAULT_CONFIG.replace("kind = \"mfac\"", "kind = \"pid\"");
+        let e = Config::from_toml_str(&text, Path::new("config")).unwrap_err().to_string();
+        assert!(e.starts_with("config: law.kind: ") && e.contains("unknown variant `pid`") && e.contains("`constant`"), "{e}");
+        let text = DEFAULT_CONFIG.replace("backend = \"sim\"", "backend = \"usb\"");
+        let e = Config::from_toml_str(&text, Path::new("config")).unwrap_err().to_string();
+        assert!(e.starts_with("config: device.backend: ") && e.contains("`serial`"), "{e}");
+        let e = with("[realtime]\ncontrol_priority = 120").unwrap_err().to_string();
+        assert_eq!(e, "config: realtime.control_priority = 120 is outside [1, 99]");
     }
 }

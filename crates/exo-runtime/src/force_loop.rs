@@ -13,11 +13,45 @@ use core::time::Duration;
 use exo_core::force_control::{ForceControlError, ForceControlSettings, ForceController};
 use exo_hal::{ActuatorCommand, LoadCell, TendonActuator};
 
+use exo_mfac::ForceLimits;
+use exo_record::fault;
+
 use crate::checks::{Reading, reading_bits};
-use crate::config::{ForceLoopConfig, LimitsConfig};
 use crate::link::ForceReadings;
-use crate::record::fault;
 use crate::tick::TickOutput;
+
+/// `[force_loop]`: the 1 kHz PI of Fig. 6 ([`ForceControlSettings`] less the force limit,
+/// which is the configuration's `limits.f_max`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForceLoopSettings {
+    /// Proportional gain, m/N. Default 2.5e-5.
+    pub kp: f64,
+    /// Integral gain, m/(N s). Default 4e-3.
+    pub ki: f64,
+    /// Largest lead of the set-point over the measured position, m. Default 0.01.
+    pub max_lead: f64,
+    /// Drum travel, lower end, m. Default -0.25.
+    pub position_min: f64,
+    /// Drum travel, upper end, m. Default 0.25.
+    pub position_max: f64,
+    /// Feed the tendon path's rate forward (eq 5). Default true.
+    pub velocity_feedforward: bool,
+}
+
+impl Default for ForceLoopSettings {
+    fn default() -> Self {
+        let c = ForceControlSettings::default();
+        Self {
+            kp: c.kp,
+            ki: c.ki,
+            max_lead: c.max_lead,
+            position_min: c.position_min,
+            position_max: c.position_max,
+            velocity_feedforward: true,
+        }
+    }
+}
 
 /// The force loop's period, s.
 pub const FORCE_PERIOD: f64 = 1e-3;
@@ -44,15 +78,16 @@ pub struct ForceLoop {
 }
 
 impl ForceLoop {
-    /// The loop with the `[force_loop]` gains; `max_age` is the staleness limit of the load cell.
-    pub fn new(config: &ForceLoopConfig, limits: &LimitsConfig, max_age: Duration) -> Result<Self, ForceControlError> {
+    /// The loop with the `[force_loop]` gains within `limits`; `max_age` is the staleness
+    /// limit of the load cell.
+    pub fn new(config: &ForceLoopSettings, limits: &ForceLimits, max_age: Duration) -> Result<Self, ForceControlError> {
         let settings = ForceControlSettings {
             kp: config.kp,
             ki: config.ki,
             max_lead: config.max_lead,
             position_min: config.position_min,
             position_max: config.position_max,
-            force_max: limits.f_max,
+            force_max: limits.f_max(),
         };
         Ok(Self { controller: ForceController::new(settings)?, max_age, faults: 0, steps: 0, readings: ForceReadings::default() })
     }
@@ -88,7 +123,7 @@ impl ForceLoop {
         step.faults |= load_bits;
         let force = (load_bits == 0).then_some(load.value);
         // Device error or a stale state (the position stands for the state's freshness).
-        let drive_bits = reading_bits(&Reading { value: drive.value.position, timestamp: drive.timestamp, status: drive.status }, now, self.max_age);
+        let drive_bits = reading_bits(&Reading { value: drive.value.position, timestamp: drive.timestamp, error: drive.error }, now, self.max_age);
         let state = if drive_bits == 0 && drive.value.faults.is_empty() {
             Some(drive.value)
         } else {

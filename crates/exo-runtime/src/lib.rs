@@ -1,16 +1,32 @@
 #![doc = include_str!("../README.md")]
 
-pub mod checks;
-pub mod config;
-pub mod controller;
-pub mod force_loop;
-pub mod ipc;
-pub mod link;
-pub mod log;
-pub mod realtime;
-pub mod record;
-pub mod replay;
-pub mod runner;
-pub mod sim_backend;
-pub mod supervisor;
-pub mod tick;
+mod checks;
+mod config;
+mod force_loop;
+mod link;
+mod realtime;
+mod replay;
+mod runner;
+mod sides;
+mod supervisor;
+mod tick;
+
+pub use checks::{CheckSettings, Reading, SensorChecks, SensorFrame};
+pub use config::{
+    Backend, Config, ConfigError, ConstantConfig, DEFAULT_CONFIG, DEFAULT_GPR_MODEL, DEFAULT_GPR_MODEL_PATH, DeviceConfig, IpcConfig, LawConfig, LegSource,
+    LimitsConfig, LoggingConfig, MAX_LOG_QUEUE, MfacConfig, RunConfig, SubjectConfig,
+};
+pub use force_loop::{FORCE_PERIOD, ForceLoop, ForceLoopSettings, ForceStep};
+pub use link::{ForceReadings, LoopLink};
+pub use realtime::{RealtimeSettings, install_signal_handlers, monotonic_ns, next_period, signalled, sleep_until_ns};
+pub use replay::{Replay, ReplayReport, inputs_of, replay_file, same_outputs};
+pub use runner::{Percentiles, RunOptions, Summary, TickObserver, run, run_observed, timing_report};
+pub use sides::{
+    CONTROL_WATCHDOG, ControlSide, ControllerError, ForceSide, SimControlSide, SimController, SimForceSide, leg_model, load_gpr, read_frame,
+    step_plant,
+};
+pub use supervisor::{Decision, Request, ResetRefused, Supervisor, SupervisorSettings};
+pub use tick::{
+    CONTROL_PERIOD, CalibrationSettings, ControlTick, FORCE_STEPS_PER_TICK, GprStd, OVER_TENSION, SettingRefused, TickError, TickOutput,
+    TickSettings, solver_path_code, status_code,
+};

@@ -1,4 +1,4 @@
-//! The hand-off between the two loops (issue 6, item 2): the 100 Hz control tick publishes its
+//! The hand-off between the two loops: the 100 Hz control tick publishes its
 //! [`TickOutput`] (F_ref, motor enable, velocity feedforward) and the 1 kHz force loop
 //! publishes its latest load-cell and drive readings, its fault bits and the plant's energy
 //! meter, each through a sequence lock made of atomics. Neither side ever blocks, allocates or
@@ -12,7 +12,7 @@ use core::time::Duration;
 
 use exo_hal::{ActuatorState, FaultFlags};
 
-use crate::checks::Reading;
+use crate::checks::{Reading, error_of_status, status_code};
 use crate::tick::TickOutput;
 
 /// `N` words written by one thread and read by any: a sequence lock of atomics (the sequence
@@ -113,7 +113,7 @@ impl LoopLink {
     /// Force side: this step's readings.
     pub fn publish_readings(&self, r: &ForceReadings) {
         let (l, a) = (&r.load_cell, &r.actuator);
-        let statuses = u64::from(l.status) | (u64::from(a.status) << 8) | (u64::from(a.value.faults.bits()) << 16);
+        let statuses = u64::from(status_code(l)) | (u64::from(status_code(a)) << 8) | (u64::from(a.value.faults.bits()) << 16);
         self.readings.write([
             l.value.to_bits(),
             ns(l.timestamp),
@@ -132,11 +132,11 @@ impl LoopLink {
         let (w, _) = self.readings.read();
         let flags = FaultFlags::from_bits((w[6] >> 16) as u16).unwrap_or(FaultFlags::DRIVE);
         ForceReadings {
-            load_cell: Reading { value: f64::from_bits(w[0]), timestamp: Duration::from_nanos(w[1]), status: w[6] as u8 },
+            load_cell: Reading { value: f64::from_bits(w[0]), timestamp: Duration::from_nanos(w[1]), error: error_of_status(w[6] as u8) },
             actuator: Reading {
                 value: ActuatorState { position: f64::from_bits(w[2]), velocity: f64::from_bits(w[3]), current: f64::from_bits(w[4]), faults: flags },
                 timestamp: Duration::from_nanos(w[5]),
-                status: (w[6] >> 8) as u8,
+                error: error_of_status((w[6] >> 8) as u8),
             },
         }
     }
@@ -198,17 +198,17 @@ mod tests {
         link.publish_output(&o);
         assert_eq!(link.output(), o);
         let r = ForceReadings {
-            load_cell: Reading { value: f64::NAN, timestamp: Duration::from_nanos(17), status: 2 },
+            load_cell: Reading { value: f64::NAN, timestamp: Duration::from_nanos(17), error: Some(exo_hal::ErrorKind::Disconnected) },
             actuator: Reading {
                 value: ActuatorState { position: 0.1, velocity: -0.2, current: 1.5, faults: FaultFlags::OVER_CURRENT },
                 timestamp: Duration::from_millis(3),
-                status: 0,
+                error: None,
             },
         };
         link.publish_readings(&r);
         let back = link.readings();
         assert!(back.load_cell.value.is_nan());
-        assert_eq!((back.load_cell.timestamp, back.load_cell.status), (r.load_cell.timestamp, 2));
+        assert_eq!((back.load_cell.timestamp, back.load_cell.error), (r.load_cell.timestamp, Some(exo_hal::ErrorKind::Disconnected)));
         assert_eq!(back.actuator, r.actuator);
     }
 

@@ -7,6 +7,30 @@
 
 use core::sync::atomic::{AtomicBool, Ordering};
 
+/// `[realtime]`: how the two loops' threads are scheduled.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeSettings {
+    /// Ask for SCHED_FIFO. Default true.
+    pub sched_fifo: bool,
+    /// SCHED_FIFO priority of the control thread, 1-99. Default 80.
+    pub control_priority: u32,
+    /// SCHED_FIFO priority of the force thread, 1-99. Default 90.
+    pub force_priority: u32,
+    /// mlockall(MCL_CURRENT | MCL_FUTURE). Default true.
+    pub lock_memory: bool,
+    /// CPU of the control thread; absent: any. Default none.
+    pub control_cpu: Option<u32>,
+    /// CPU of the force thread; absent: any. Default none.
+    pub force_cpu: Option<u32>,
+}
+
+impl Default for RealtimeSettings {
+    fn default() -> Self {
+        Self { sched_fifo: true, control_priority: 80, force_priority: 90, lock_memory: true, control_cpu: None, force_cpu: None }
+    }
+}
+
 /// Set by SIGINT / SIGTERM; the executors turn it into an emergency stop on the next tick.
 static SIGNALLED: AtomicBool = AtomicBool::new(false);
 
@@ -37,16 +61,6 @@ pub fn install_signal_handlers() -> Result<(), String> {
 /// Whether SIGINT or SIGTERM arrived.
 pub fn signalled() -> bool {
     SIGNALLED.load(Ordering::SeqCst)
-}
-
-/// Raises the flag as the handler would (tests, `exo-controller` self-test).
-pub fn raise_stop_flag() {
-    SIGNALLED.store(true, Ordering::SeqCst);
-}
-
-/// Clears the flag (tests).
-pub fn clear_stop_flag() {
-    SIGNALLED.store(false, Ordering::SeqCst);
 }
 
 /// Locks the process's memory (current and future pages), so a page fault never stalls a loop.
@@ -120,7 +134,7 @@ pub fn next_period(k: u64, start_ns: u64, period_ns: u64, now_ns: u64) -> (u64, 
 
 /// Applies the `[realtime]` settings to the calling thread (memory lock once per process);
 /// returns the warnings for what was not permitted (the loop then runs with normal scheduling).
-pub fn apply(config: &crate::config::RealtimeConfig, priority: u32, cpu: Option<u32>, lock: bool) -> Vec<String> {
+pub fn apply(config: &RealtimeSettings, priority: u32, cpu: Option<u32>, lock: bool) -> Vec<String> {
     let mut warnings = Vec::new();
     if lock
         && config.lock_memory

@@ -1,4 +1,4 @@
-//! The replay backend (issue 6, item 6): the raw sensor readings of each recorded tick (IMU
+//! The replay backend: the raw sensor readings of each recorded tick (IMU
 //! Euler angles, shoe wrenches, load cell, drive state, their timestamps and device statuses,
 //! the force loop's fault bits and the outside request, all in [`TickRecord`]) are fed through
 //! the same [`ControlTick`] again, so a session can be re-run offline with other settings.
@@ -10,7 +10,7 @@
 //!
 //! From an MCAP log ([`replay_file`]): the raw readings are on `/exo/sensors`, the wrenches,
 //! load cell and drive state on `/exo/wrenches` and `/exo/actuator`, and
-//! [`crate::log::TickReader`] gives every field back bit for bit, non-finite readings (a NaN
+//! [`exo_log::TickReader`] gives every field back bit for bit, non-finite readings (a NaN
 //! or infinite sensor value) included: JSON writes them as `null`, `/exo/sensors.non_finite`
 //! keeps their bits. Logs written before `TickRecord` v3 have no `/exo/sensors` and are
 //! refused.
@@ -20,10 +20,10 @@ use std::path::Path;
 use exo_core::imu::EulerYpr;
 use exo_hal::{ActuatorState, FaultFlags};
 
-use crate::checks::{Reading, SensorFrame};
+use crate::checks::{Reading, SensorFrame, error_of_status};
 use crate::config::Config;
-use crate::controller::{ControllerError, leg_model, load_gpr};
-use crate::record::{TickRecord, sensor};
+use crate::sides::{ControllerError, leg_model, load_gpr};
+use exo_record::{TickRecord, sensor};
 use crate::supervisor::Request;
 use crate::tick::ControlTick;
 
@@ -36,24 +36,19 @@ pub fn inputs_of(r: &TickRecord) -> (SensorFrame, u32, Request) {
         *imu = Reading {
             value: EulerYpr::new(e[0], e[1], e[2]),
             timestamp: ns(r.sensor_time_ns[sensor::IMU0 + k]),
-            status: r.sensor_status[sensor::IMU0 + k],
+            error: error_of_status(r.sensor_status[sensor::IMU0 + k]),
         };
     }
-    frame.wrench_front = Reading { value: r.wrench_front, timestamp: ns(r.sensor_time_ns[sensor::WRENCH_FRONT]), status: r.sensor_status[sensor::WRENCH_FRONT] };
-    frame.wrench_rear = Reading { value: r.wrench_rear, timestamp: ns(r.sensor_time_ns[sensor::WRENCH_REAR]), status: r.sensor_status[sensor::WRENCH_REAR] };
-    frame.load_cell = Reading { value: r.force_measured, timestamp: ns(r.sensor_time_ns[sensor::LOAD_CELL]), status: r.sensor_status[sensor::LOAD_CELL] };
+    frame.wrench_front = Reading { value: r.wrench_front, timestamp: ns(r.sensor_time_ns[sensor::WRENCH_FRONT]), error: error_of_status(r.sensor_status[sensor::WRENCH_FRONT]) };
+    frame.wrench_rear = Reading { value: r.wrench_rear, timestamp: ns(r.sensor_time_ns[sensor::WRENCH_REAR]), error: error_of_status(r.sensor_status[sensor::WRENCH_REAR]) };
+    frame.load_cell = Reading { value: r.force_measured, timestamp: ns(r.sensor_time_ns[sensor::LOAD_CELL]), error: error_of_status(r.sensor_status[sensor::LOAD_CELL]) };
     let faults = FaultFlags::from_bits(u16::try_from(r.actuator_faults).unwrap_or(u16::MAX)).unwrap_or(FaultFlags::DRIVE);
     frame.actuator = Reading {
         value: ActuatorState { position: r.motor_position, velocity: r.motor_velocity, current: r.motor_current, faults },
         timestamp: ns(r.time_ns),
-        status: r.sensor_status[sensor::ACTUATOR],
+        error: error_of_status(r.sensor_status[sensor::ACTUATOR]),
     };
-    let request = match r.request {
-        1 => Request::EmergencyStop,
-        2 => Request::Stop,
-        3 => Request::Reset,
-        _ => Request::None,
-    };
+    let request = Request::from_code(r.request);
     (frame, r.force_loop_faults, request)
 }
 
@@ -89,7 +84,7 @@ impl Replay {
     pub fn new(config: &Config, embedded: Option<&str>) -> Result<Self, ControllerError> {
         let model = leg_model(config)?;
         let gpr = load_gpr(config, embedded)?;
-        Ok(Self { tick: ControlTick::new(config, model, gpr)? })
+        Ok(Self { tick: ControlTick::new(&config.tick_settings()?, model, gpr)? })
     }
 
     /// Feeds one recorded tick; returns the replayed record.
@@ -119,13 +114,15 @@ pub struct ReplayReport {
 
 /// Replays the ticks of the MCAP log at `path` with `config` and compares every tick.
 pub fn replay_file(config: &Config, path: &Path, embedded: Option<&str>) -> Result<ReplayReport, ControllerError> {
-    let reader = crate::log::TickReader::open(path)?;
+    let reader = exo_log::TickReader::open(path)?;
     if !reader.has_raw_sensors() {
-        return Err(ControllerError::Replay(format!(
-            "{}: the log has no {} channel (the raw sensor readings; logs written before TickRecord v3 lack it), so it cannot be replayed",
-            path.display(),
-            crate::log::channels::SENSORS.topic
-        )));
+        return Err(ControllerError::File {
+            path: path.to_path_buf(),
+            reason: format!(
+                "the log has no {} channel (the raw sensor readings; logs written before TickRecord v3 lack it), so it cannot be replayed",
+                exo_log::channels::SENSORS.topic
+            ),
+        });
     }
     let mut replay = Replay::new(config, embedded)?;
     let mut report = ReplayReport::default();
@@ -152,8 +149,8 @@ mod tests {
     fn a_log_without_raw_sensor_readings_is_refused_with_the_reason() {
         let dir = tempfile::tempdir().unwrap();
         let (new, old) = (dir.path().join("new.mcap"), dir.path().join("old.mcap"));
-        crate::log::demo::write_demo(&new, 0.5, false, |_| {}).unwrap();
-        crate::log::copy_without_channel(&new, &old, crate::log::channels::SENSORS.topic);
+        exo_log::demo::write_demo(&new, 0.5, false, |_| {}).unwrap();
+        exo_log::copy_without_channel(&new, &old, exo_log::channels::SENSORS.topic);
         let config = Config::bundled_default().unwrap();
         let err = replay_file(&config, &old, None).unwrap_err().to_string();
         assert!(err.contains("no /exo/sensors channel") && err.contains("cannot be replayed"), "{err}");

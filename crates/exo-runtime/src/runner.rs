@@ -1,19 +1,19 @@
-//! Executors of a simulated session and its summary (issue 6, items 2, 6, 7):
+//! Executors of a simulated session and its summary:
 //!
 //! - **lock-step, as fast as possible** ([`Pace::Fast`]): one thread steps the simulator 1 ms at
 //!   a time, the force loop every step, the control tick every 10th ([`SimController`]);
 //!   deterministic, so a run can be replayed bit for bit;
 //! - **real-time pace** ([`Pace::Realtime`]): two threads, as on the device. The force-loop
-//!   thread runs [`ForceSide`](crate::controller::ForceSide) and advances the simulated plant on
+//!   thread runs [`ForceSide`](crate::sides::ForceSide) and advances the simulated plant on
 //!   absolute 1 ms deadlines of `CLOCK_MONOTONIC` (`clock_nanosleep(TIMER_ABSTIME)`); the control
-//!   thread runs [`ControlSide`](crate::controller::ControlSide) on 10 ms deadlines offset by half
+//!   thread runs [`ControlSide`](crate::sides::ControlSide) on 10 ms deadlines offset by half
 //!   a force period, so it always sees readings at most 0.5 ms old. They share only the
 //!   lock-free [`LoopLink`] (F_ref one way, readings and fault bits the other). Each thread takes
 //!   its SCHED_FIFO priority and CPU from `[realtime]` where permitted (else a warning and normal
 //!   scheduling), memory is locked once; wake-up latency and compute time are measured per
 //!   period into pre-allocated buffers, overruns counted and logged.
 //!
-//! Around the ticks ([`Session`]): the signal flag and IPC commands become requests between
+//! Around the ticks (`Bookkeeping`): the signal flag and IPC commands become requests between
 //! ticks, every tick's [`TickRecord`] goes to the log queue and the IPC publisher, supervisor
 //! transitions and faults become log events, and the run ends (orderly stop) at
 //! `run.stop_at_fatigue` or the duration. No equation of its own.
@@ -22,14 +22,16 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use crate::config::{Config, LawKind, Pace};
-use exo_hal::sim::Simulator;
+use exo_record::Law;
+use exo_sim::{Pace, Simulator, Truth};
 
-use crate::controller::{ControllerError, SimControlSide, SimController, SimForceSide, load_gpr, step_plant};
+use crate::config::Config;
+
+use crate::sides::{ControllerError, SimControlSide, SimController, SimForceSide, load_gpr, step_plant};
 use crate::link::LoopLink;
-use crate::ipc::{CommandLimits, ControllerIpc, LiveSettings, ServiceNames};
-use crate::log::{EventRecord, LogOptions, LogSummary, LogWriter, Logger};
-use crate::record::{SupervisorCode, TickRecord};
+use exo_ipc::{CommandLimits, ControllerIpc, LiveSettings, ServiceNames};
+use exo_log::{EventRecord, LogOptions, LogSummary, LogWriter, Logger};
+use exo_record::{SupervisorCode, TickRecord};
 use crate::supervisor::Request;
 
 /// Command-line overrides of a run.
@@ -186,11 +188,11 @@ impl fmt::Display for Summary {
     }
 }
 
-fn law_name(l: LawKind) -> String {
+fn law_name(l: Law) -> String {
     match l {
-        LawKind::None => "no assistance".into(),
-        LawKind::Constant(f) => format!("constant {:.0} %", f * 100.0),
-        LawKind::Mfac => "MFAC".into(),
+        Law::None => "no assistance".into(),
+        Law::Constant { fraction } => format!("constant {:.0} %", fraction * 100.0),
+        Law::Mfac => "MFAC".into(),
     }
 }
 
@@ -214,7 +216,7 @@ fn log_event(logger: Option<&Logger>, event: &EventRecord, wait: bool) {
 }
 
 /// The bookkeeping around the ticks, shared by both executors.
-struct Session<'a> {
+struct Bookkeeping<'a> {
     config: &'a Config,
     logger: Option<Logger>,
     ipc: Option<ControllerIpc>,
@@ -239,7 +241,7 @@ struct Session<'a> {
     force_timing: Option<ForceTiming>,
 }
 
-impl Session<'_> {
+impl Bookkeeping<'_> {
     /// Between ticks: the signal flag, IPC commands and the end of the duration become requests.
     fn before_tick(&mut self, control: &mut SimControlSide, t: f64) {
         if crate::realtime::signalled() {
@@ -306,7 +308,7 @@ impl Session<'_> {
             self.f_sum += r.force_ref;
             self.f_n += 1;
         }
-        if r.law == crate::record::LawCode::Mfac as u8 && r.solver_status != 0 {
+        if r.law == exo_record::LawCode::Mfac as u8 && r.solver_status != 0 {
             self.it_sum += u64::from(r.solver_iterations);
             self.it_n += 1;
             self.it_max = self.it_max.max(r.solver_iterations);
@@ -343,8 +345,18 @@ struct ForceTiming {
     overruns: u64,
 }
 
+/// What a caller sees of each tick: its record and, in lock-step, the simulator's hidden truth
+/// at the end of the tick's first millisecond (at real-time pace the simulator lives on the
+/// force thread: `None`). Runs outside the tick's timing.
+pub type TickObserver<'a> = dyn FnMut(&TickRecord, Option<&Truth>) + 'a;
+
 /// Lock-step, as fast as possible, on this thread.
-fn run_lock_step(ctl: &mut SimController, session: &mut Session<'_>, timing: &mut ForceTiming) -> Result<(), ControllerError> {
+fn run_lock_step(
+    ctl: &mut SimController,
+    session: &mut Bookkeeping<'_>,
+    timing: &mut ForceTiming,
+    observe: &mut TickObserver<'_>,
+) -> Result<(), ControllerError> {
     let mut step: u64 = 0;
     loop {
         let is_tick = step.is_multiple_of(u64::from(crate::tick::FORCE_STEPS_PER_TICK));
@@ -357,7 +369,9 @@ fn run_lock_step(ctl: &mut SimController, session: &mut Session<'_>, timing: &mu
             if timing.compute.len() < timing.compute.capacity() {
                 timing.compute.push(ctl.force_compute_time());
             }
-            if session.after_tick(ctl.control_mut(), 0.0, 0, 0) {
+            let finished = session.after_tick(ctl.control_mut(), 0.0, 0, 0);
+            observe(ctl.record(), Some(ctl.sim().truth()));
+            if finished {
                 return Ok(());
             }
         }
@@ -373,7 +387,7 @@ fn force_thread(
     link: &LoopLink,
     t0: u64,
     mut timing: ForceTiming,
-    rt: &crate::config::RealtimeConfig,
+    rt: &crate::realtime::RealtimeSettings,
 ) -> (Simulator, ForceTiming, Vec<String>, Result<(), ControllerError>) {
     let warnings = crate::realtime::apply(rt, rt.force_priority, rt.force_cpu, false);
     let mut step: u64 = 0;
@@ -418,10 +432,11 @@ fn force_thread(
 /// side and the plant.
 fn run_two_threads(
     ctl: SimController,
-    session: &mut Session<'_>,
+    session: &mut Bookkeeping<'_>,
     timing: ForceTiming,
     warnings: &mut Vec<String>,
-) -> Result<(Simulator, LawKind, TickRecord), ControllerError> {
+    observe: &mut TickObserver<'_>,
+) -> Result<(Simulator, Law, TickRecord), ControllerError> {
     let (mut control, force, sim, link) = ctl.into_parts();
     let rt = session.config.realtime;
     // Memory locked once for the process, before either loop starts.
@@ -438,7 +453,7 @@ fn run_two_threads(
         let force_handle = std::thread::Builder::new()
             .name("exo-force-1khz".into())
             .spawn_scoped(scope, move || force_thread(force, sim, link, t0, timing, rt_force))
-            .map_err(|e| ControllerError::Sim(format!("cannot start the force-loop thread: {e}")))?;
+            .map_err(|_| ControllerError::Thread("cannot start the force-loop thread"))?;
         warnings.extend(crate::realtime::apply(&rt, rt.control_priority, rt.control_cpu, false));
         let period = u64::from(crate::tick::FORCE_STEPS_PER_TICK) * 1_000_000;
         let mut k: u64 = 0;
@@ -457,6 +472,7 @@ fn run_two_threads(
             let overran = u64::from(done > deadline + period);
             let wake = woke.saturating_sub(deadline) as f64 * 1e-9;
             let finished = session.after_tick(&mut control, wake, overran.max(skipped), link.force_overruns());
+            observe(control.record(), None);
             if finished || force_handle.is_finished() {
                 break;
             }
@@ -464,7 +480,7 @@ fn run_two_threads(
         }
         link.request_quit();
         let (sim, t, w, result) =
-            force_handle.join().map_err(|_| ControllerError::Sim("the force-loop thread panicked".into()))?;
+            force_handle.join().map_err(|_| ControllerError::Thread("the force-loop thread panicked"))?;
         warnings.extend(w);
         session.force_timing = Some(t);
         result.map(|()| (sim, control.tick().law(), *control.record()))
@@ -473,6 +489,12 @@ fn run_two_threads(
 
 /// Runs the simulated session of a validated `config`.
 pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerError> {
+    run_observed(config, options, &mut |_, _| {})
+}
+
+/// [`run`], handing every tick to `observe` (`exo sim run` prints the hidden truth beside the
+/// controller's estimates with it).
+pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObserver<'_>) -> Result<Summary, ControllerError> {
     let started = Instant::now();
     let gpr = load_gpr(config, options.embedded_model)?;
     let ctl = SimController::new(config, gpr)?;
@@ -489,7 +511,7 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerE
         let joint_names = ctl.sim().model().joint_names().map(str::to_owned).collect();
         let mut meta = std::collections::BTreeMap::new();
         meta.insert("device".to_owned(), config.device.name.clone());
-        meta.insert("backend".to_owned(), config.device.backend.clone());
+        meta.insert("backend".to_owned(), config.device.backend.name().to_owned());
         meta.insert("pace".to_owned(), if realtime { "realtime (two threads)" } else { "fast (lock-step)" }.to_owned());
         let lo = LogOptions {
             queue_capacity: config.logging.queue_capacity as usize,
@@ -508,7 +530,7 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerE
         let device = config.ipc.device.clone().unwrap_or_else(|| config.device.name.clone());
         let m = &config.law.mfac;
         let limits = CommandLimits::new(m.w_r_min, m.w_r_max, m.p_max)?;
-        crate::ipc::quiet_iceoryx2_logging();
+        exo_ipc::quiet_iceoryx2_logging();
         Some(ControllerIpc::start(ServiceNames::new(&config.ipc.prefix, &device)?, limits)?)
     } else {
         None
@@ -519,7 +541,7 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerE
     let expected_ticks = ((duration.min(3600.0) + 5.0) * 100.0) as usize + 16;
     let force_samples = if realtime { expected_ticks * 10 } else { expected_ticks };
     let timing = ForceTiming { compute: Vec::with_capacity(force_samples), wake: Vec::with_capacity(if realtime { force_samples } else { 0 }), overruns: 0 };
-    let mut session = Session {
+    let mut session = Bookkeeping {
         config,
         logger,
         ipc,
@@ -544,11 +566,11 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerE
         force_timing: None,
     };
     let (sim, law, last) = if realtime {
-        run_two_threads(ctl, &mut session, timing, &mut warnings)?
+        run_two_threads(ctl, &mut session, timing, &mut warnings, observe)?
     } else {
         let mut ctl = ctl;
         let mut timing = timing;
-        run_lock_step(&mut ctl, &mut session, &mut timing)?;
+        run_lock_step(&mut ctl, &mut session, &mut timing, observe)?;
         session.force_timing = Some(timing);
         let law = ctl.tick().law();
         let last = *ctl.record();
@@ -568,8 +590,8 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerE
     let summary = Summary {
         scenario: format!(
             "simulated {} ({})",
-            sim_cfg.map_or("?", |s| s.subject.as_str()).to_uppercase(),
-            sim_cfg.and_then(|s| exo_hal::sim::MotionKind::parse(&s.motion)).map_or("?", |m| m.description())
+            sim_cfg.map_or_else(|| "?".to_owned(), |s| s.subject_spec().id).to_uppercase(),
+            sim_cfg.map_or("?", |s| s.motion.description())
         ),
         law: law_name(law),
         sim_time_s: truth.time,
@@ -591,14 +613,15 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerE
         force_wake: Percentiles::of(&mut ft.wake),
         mean_solver_iterations: if session.it_n > 0 { session.it_sum as f64 / session.it_n as f64 } else { 0.0 },
         max_solver_iterations: session.it_max,
-        final_state: crate::log::channels::supervisor_name(last.supervisor).to_owned(),
+        final_state: SupervisorCode::try_from(last.supervisor).map_or("unknown", SupervisorCode::name).to_owned(),
         faults: last.faults,
         log,
         warnings,
         realtime,
     };
     if let Some(path) = &options.timing_report {
-        std::fs::write(path, timing_report(&summary)).map_err(|e| ControllerError::Replay(format!("cannot write {}: {e}", path.display())))?;
+        std::fs::write(path, timing_report(&summary))
+            .map_err(|e| ControllerError::File { path: path.clone(), reason: format!("cannot write the timing report: {e}") })?;
     }
     Ok(summary)
 }

@@ -1,4 +1,4 @@
-//! The two sides of the controller and the simulated device they drive (issue 6, item 2):
+//! The two sides of the controller and the simulated device they drive:
 //!
 //! - [`ControlSide`], the 100 Hz tick's thread: reads the IMUs and shoe sensors through the
 //!   device traits, takes the force loop's load-cell and drive readings and fault bits from the
@@ -18,17 +18,18 @@ use core::time::Duration;
 use std::time::Instant;
 
 use exo_gpr::AnyModel;
-use exo_hal::sim::{SimActuator, SimClock, SimImu, SimLoadCell, SimWrenchSensor, Simulator};
 use exo_hal::{Clock, LoadCell, OrientationSensor, TendonActuator, WrenchSensor};
+use exo_ipc::{Command, Refusal, RefusalReason, Reply};
+use exo_mfac::ForceLimits;
+use exo_record::{SupervisorCode, TickRecord, fault};
+use exo_sim::{SimActuator, SimClock, SimImu, SimLoadCell, SimWrenchSensor, Simulator};
 
 use crate::checks::{Reading, SensorFrame};
-use crate::link::LoopLink;
-use crate::config::{Config, LawKind};
+use crate::config::{Config, LegSource};
 use crate::force_loop::ForceLoop;
-use crate::ipc::{AssistanceLaw as IpcLaw, Command, Refusal, RefusalReason, Reply};
-use crate::record::{SupervisorCode, TickRecord, fault};
+use crate::link::LoopLink;
 use crate::supervisor::{Request, ResetRefused};
-use crate::tick::{ControlTick, FORCE_STEPS_PER_TICK, TickOutput};
+use crate::tick::{ControlTick, FORCE_STEPS_PER_TICK, SettingRefused, TickOutput};
 
 /// Why a controller could not be built or run.
 #[derive(Debug, thiserror::Error)]
@@ -39,33 +40,45 @@ pub enum ControllerError {
     Config(#[from] crate::config::ConfigError),
     /// The simulator.
     #[error("simulator: {0}")]
-    Sim(String),
-    /// The leg model file.
+    Sim(#[from] exo_sim::SimError),
+    /// The configuration has no simulated device to build.
+    #[error("the configuration has no [sim] section")]
+    NoSim,
+    /// The leg model.
     #[error("subject.urdf: {0}")]
-    Model(String),
+    Model(#[from] exo_core::model::ModelError),
     /// The GPR model file.
-    #[error("subject.gpr_model {path}: {reason}")]
+    #[error("subject.gpr_model {}: {source}", path.display())]
     GprModel {
         /// The file.
-        path: String,
+        path: std::path::PathBuf,
         /// Why it cannot be used.
-        reason: String,
+        #[source]
+        source: exo_gpr::ModelFileError,
     },
     /// The tick.
     #[error(transparent)]
     Tick(#[from] crate::tick::TickError),
     /// The force loop's settings.
     #[error("force_loop: {0}")]
-    ForceLoop(String),
+    ForceLoop(#[from] exo_core::force_control::ForceControlError),
     /// The log.
     #[error("logging: {0}")]
-    Log(#[from] crate::log::LogError),
+    Log(#[from] exo_log::LogError),
     /// IPC.
     #[error("ipc: {0}")]
-    Ipc(#[from] crate::ipc::IpcError),
-    /// A replay input.
-    #[error("replay: {0}")]
-    Replay(String),
+    Ipc(#[from] exo_ipc::IpcError),
+    /// A thread of the executor could not be started or died.
+    #[error("{0}")]
+    Thread(&'static str),
+    /// A file of the run (replay input, timing report) could not be used.
+    #[error("{}: {reason}", path.display())]
+    File {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 /// Loads the GPR model the configuration names; `embedded` is the text of the bundled default
@@ -77,19 +90,19 @@ pub fn load_gpr(config: &Config, embedded: Option<&str>) -> Result<AnyModel, Con
     } else {
         AnyModel::load(config.resolve(path))
     };
-    result.map_err(|e| ControllerError::GprModel { path: config.resolve(path).display().to_string(), reason: e.to_string() })
+    result.map_err(|source| ControllerError::GprModel { path: config.resolve(path), source })
 }
 
 /// The leg model the configuration names: the simulated subject's scaled template (`sim`) or a
 /// URDF file.
 pub fn leg_model(config: &Config) -> Result<exo_core::model::LegModel, ControllerError> {
-    if config.subject.urdf == "sim" {
-        let sc = crate::sim_backend::sim_config(config).map_err(ControllerError::Sim)?;
-        let (model, _) = exo_hal::sim::subject::leg_model(&sc.template_urdf, &sc.subject.body, sc.device_worn)
-            .map_err(|e| ControllerError::Model(e.to_string()))?;
-        Ok(model)
-    } else {
-        exo_core::model::LegModel::from_urdf_file(config.resolve(&config.subject.urdf)).map_err(|e| ControllerError::Model(e.to_string()))
+    match &config.subject.urdf {
+        LegSource::Sim => {
+            let sc = config.sim.as_ref().ok_or(ControllerError::NoSim)?.sim_config(true);
+            let (model, _) = exo_sim::subject::leg_model(&sc.template_urdf, &sc.subject.body, sc.device_worn).map_err(exo_sim::SimError::from)?;
+            Ok(model)
+        }
+        LegSource::File(path) => Ok(exo_core::model::LegModel::from_urdf_file(config.resolve(path))?),
     }
 }
 
@@ -230,20 +243,30 @@ impl<C, I, W> ControlSide<C, I, W> {
             },
             Command::SetSuppression(w_r) => match self.tick.set_w_r(w_r) {
                 Ok(()) => Reply::Accepted,
-                Err(_) => Reply::Refused(Refusal { reason: RefusalReason::OutOfRange, value: w_r, lower: 0.0, upper: 1.0 }),
+                Err(e) => Reply::Refused(refusal(&e, w_r)),
             },
-            Command::SetLaw(law) => {
-                let kind = match law {
-                    IpcLaw::None => LawKind::None,
-                    IpcLaw::Constant { fraction } => LawKind::Constant(fraction),
-                    IpcLaw::Mfac => LawKind::Mfac,
-                };
-                match self.tick.set_law(kind) {
-                    Ok(()) => Reply::Accepted,
-                    Err(_) => Reply::Refused(Refusal::new(RefusalReason::LawUnavailable)),
-                }
-            }
+            Command::SetLaw(law) => match self.tick.set_law(law) {
+                Ok(()) => Reply::Accepted,
+                Err(e) => Reply::Refused(refusal(&e, law_value(law))),
+            },
         }
+    }
+}
+
+/// The parameter of a law command, as a refusal reports it.
+fn law_value(law: exo_record::Law) -> f64 {
+    match law {
+        exo_record::Law::Constant { fraction } => fraction,
+        _ => f64::NAN,
+    }
+}
+
+/// The wire refusal of a settings change the tick refused, with the real range and reason.
+fn refusal(e: &SettingRefused, value: f64) -> Refusal {
+    match *e {
+        SettingRefused::OutOfRange { value, lower, upper, .. } => Refusal { reason: RefusalReason::OutOfRange, value, lower, upper },
+        // MFAC refused to be rebuilt with a value within the range (a combination of settings).
+        _ => Refusal { reason: RefusalReason::NotAllowedInState, value, lower: f64::NAN, upper: f64::NAN },
     }
 }
 
@@ -268,8 +291,8 @@ pub struct ForceSide<C, L, A> {
 
 impl<C: Clock, L: LoadCell, A: TendonActuator> ForceSide<C, L, A> {
     /// The side of `force` driving `actuator` on `load_cell`'s tension within `limits`.
-    pub fn new(force: ForceLoop, clock: C, load_cell: L, actuator: A, limits: &crate::config::LimitsConfig) -> Self {
-        let df_per_step = limits.df_max / f64::from(FORCE_STEPS_PER_TICK);
+    pub fn new(force: ForceLoop, clock: C, load_cell: L, actuator: A, limits: &ForceLimits) -> Self {
+        let df_per_step = limits.df_max() / f64::from(FORCE_STEPS_PER_TICK);
         let last_change = clock.now();
         Self {
             force,
@@ -277,7 +300,7 @@ impl<C: Clock, L: LoadCell, A: TendonActuator> ForceSide<C, L, A> {
             load_cell,
             actuator,
             compute: 0.0,
-            f_min: limits.f_min,
+            f_min: limits.f_min(),
             df_per_step,
             last_sequence: u64::MAX,
             last_change,
@@ -348,7 +371,7 @@ pub type SimForceSide = ForceSide<SimClock, SimLoadCell, SimActuator>;
 
 /// The simulated plant: advances 1 ms and publishes its energy meter on `link`.
 pub fn step_plant(sim: &mut Simulator, link: &LoopLink) -> Result<(), ControllerError> {
-    sim.step().map_err(|e| ControllerError::Sim(e.to_string()))?;
+    sim.step()?;
     link.publish_energy(sim.truth().actuator.supply_energy);
     Ok(())
 }
@@ -372,19 +395,26 @@ impl core::fmt::Debug for SimController {
 impl SimController {
     /// Builds the simulator, the tick and the force loop of a validated `config` with `gpr`.
     pub fn new(config: &Config, gpr: AnyModel) -> Result<Self, ControllerError> {
-        let sc = crate::sim_backend::sim_config(config).map_err(ControllerError::Sim)?;
-        let mut sim = Simulator::new(sc).map_err(|e| ControllerError::Sim(e.to_string()))?;
+        let sim = Simulator::new(config.sim.as_ref().ok_or(ControllerError::NoSim)?.sim_config(true))?;
+        Self::on(sim, config, gpr)
+    }
+
+    /// The controller of `config` with `gpr` on a simulator built by the caller (fresh, at
+    /// t = 0), for experiments that vary the simulated device beyond what `[sim]` says.
+    pub fn on(mut sim: Simulator, config: &Config, gpr: AnyModel) -> Result<Self, ControllerError> {
         // Start-up: one base period with the drive idle, so every simulated device has
         // published a sample (the load cell and the drive publish from the first step on).
-        sim.step().map_err(|e| ControllerError::Sim(e.to_string()))?;
-        let model = if config.subject.urdf == "sim" { sim.model().clone() } else { leg_model(config)? };
-        let tick = ControlTick::new(config, model, gpr)?;
-        let max_age = Duration::from_secs_f64(config.checks.max_age_ms / 1e3);
-        let force = ForceLoop::new(&config.force_loop, &config.limits, max_age).map_err(|e| ControllerError::ForceLoop(e.to_string()))?;
+        sim.step()?;
+        let model = match config.subject.urdf {
+            LegSource::Sim => sim.model().clone(),
+            LegSource::File(_) => leg_model(config)?,
+        };
+        let tick = ControlTick::new(&config.tick_settings()?, model, gpr)?;
+        let limits = config.force_limits()?;
+        let force = ForceLoop::new(&config.force_loop, &limits, config.checks.max_age())?;
         let d = sim.devices();
-        let f_min = config.limits.f_min;
-        let control = ControlSide::new(tick, d.clock.clone(), d.imus, d.wrench_front, d.wrench_rear, f_min);
-        let force = ForceSide::new(force, d.clock, d.load_cell, d.actuator, &config.limits);
+        let control = ControlSide::new(tick, d.clock.clone(), d.imus, d.wrench_front, d.wrench_rear, limits.f_min());
+        let force = ForceSide::new(force, d.clock, d.load_cell, d.actuator, &limits);
         let link = LoopLink::new(*control.output());
         link.publish_energy(sim.truth().actuator.supply_energy);
         Ok(Self { sim, control, force, link, steps: 0, ticked: false })

@@ -1,4 +1,4 @@
-//! The safety supervisor (issue 6, item 3): explicit states, latched faults, the safe-state ramp.
+//! The safety supervisor: explicit states, latched faults, the safe-state ramp.
 //!
 //! ```text
 //!  Startup --devices up--> Calibrating --IMUs zeroed--> Assisting
@@ -17,7 +17,7 @@
 //!
 //! Pure logic: `step` allocates nothing and never panics.
 
-use crate::record::{SupervisorCode, fault};
+use exo_record::{SupervisorCode, fault};
 
 /// Force limits and the rate limit the supervisor enforces on every command.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,6 +50,28 @@ pub enum Request {
     Stop,
     /// Clear latched faults and start again from calibration.
     Reset,
+}
+
+impl Request {
+    /// The request's code in [`exo_record::TickRecord::request`].
+    pub fn code(self) -> u8 {
+        match self {
+            Self::None => 0,
+            Self::EmergencyStop => 1,
+            Self::Stop => 2,
+            Self::Reset => 3,
+        }
+    }
+
+    /// The request of a [`Self::code`]; an unknown code is no request.
+    pub fn from_code(code: u8) -> Self {
+        match code {
+            1 => Self::EmergencyStop,
+            2 => Self::Stop,
+            3 => Self::Reset,
+            _ => Self::None,
+        }
+    }
 }
 
 /// Why a reset was refused.

@@ -13,6 +13,7 @@
 use core::time::Duration;
 
 use exo_core::fatigue::{FatigueModel, FatigueMode, FatigueParams};
+use exo_core::force_control::TendonRateFeedforward;
 use exo_core::imu::{EulerYpr, ImuJointEstimator, ImuLayout};
 use exo_core::kinematics::Wrench;
 use exo_core::knee::MomentArm;
@@ -20,15 +21,13 @@ use exo_core::model::LegModel;
 use exo_core::pipeline::{KneeState, KneeTorquePipeline, PipelineConfig, PipelineInput};
 use exo_gpr::{AnyModel, FallbackPolicy};
 use exo_mfac::{
-    AssistanceInput, AssistanceLaw, AssistanceStatus, ConstantFraction, ForceLimits, Mfac, MfacSettings, MfacSettingsBuilder,
-    NoAssistance,
+    AssistanceInput, AssistanceLaw, AssistanceStatus, ConstantFraction, ForceLimits, Mfac, MfacSettingsBuilder, NoAssistance, SolvePath,
 };
+use exo_record::{FatigueModeCode, Law, MAX_HORIZON, MAX_JOINTS, SolverPathCode, SupervisorCode, TickRecord, fault, sensor};
 use nalgebra::Vector3;
 
-use crate::checks::{SensorChecks, SensorFrame};
-use crate::config::{Config, LawKind};
-use crate::record::{FatigueModeCode, LawCode, MAX_HORIZON, MAX_JOINTS, SupervisorCode, TickRecord, fault, sensor};
-use crate::supervisor::{Decision, Request, Supervisor, SupervisorSettings};
+use crate::checks::{CheckSettings, SensorChecks, SensorFrame, status_code as status};
+use crate::supervisor::{Decision, Request, ResetRefused, Supervisor, SupervisorSettings};
 
 /// The control period, s (the paper's 100 Hz).
 pub const CONTROL_PERIOD: f64 = 0.01;
@@ -37,6 +36,70 @@ pub const FORCE_STEPS_PER_TICK: u32 = 10;
 /// A measured tension above this multiple of F_max is an actuator fault (the force loop's
 /// overshoot and the load cell's noise stay well below it).
 pub const OVER_TENSION: f64 = 1.2;
+
+/// How the GPR's predictive std (the confidence of E) is computed each tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GprStd {
+    /// The model's own std (eigenbasis with its certified fallback).
+    #[default]
+    Exact,
+    /// No std: the mean only, cheaper; the std test of the fallback policy is off.
+    MeanOnly,
+}
+
+/// `[calibration]`: the upright stance that zeroes the IMUs.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationSettings {
+    /// Settling time before samples are taken, s, in [0, 0.5]. Default 0.2.
+    pub settle_s: f64,
+    /// Upright standing averaged to zero the IMUs, s, in (0, 10]. Default 0.7.
+    pub seconds: f64,
+}
+
+impl Default for CalibrationSettings {
+    fn default() -> Self {
+        Self { settle_s: 0.2, seconds: 0.7 }
+    }
+}
+
+impl CalibrationSettings {
+    /// Ticks of settling.
+    pub fn settle_ticks(&self) -> u32 {
+        (self.settle_s / CONTROL_PERIOD).round() as u32
+    }
+
+    /// Ticks from the start of a calibration to assisting.
+    pub fn ticks(&self) -> u32 {
+        self.settle_ticks() + (self.seconds / CONTROL_PERIOD).round().max(1.0) as u32
+    }
+}
+
+/// Everything the control tick is built from: the tick's own part of the device configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickSettings {
+    /// The law at start-up.
+    pub law: Law,
+    /// MFAC's settings, complete (subject, limits, control period); `w_r` is the start-up one.
+    pub mfac: MfacSettingsBuilder,
+    /// The range `w_r` may be set to between ticks.
+    pub w_r_range: (f64, f64),
+    /// Eq 26's force limits, which the supervisor enforces too.
+    pub limits: ForceLimits,
+    /// The subject's fatigue parameters (eq 8).
+    pub fatigue: FatigueParams,
+    /// When a GPR estimate is not trusted.
+    pub gpr_policy: FallbackPolicy,
+    /// How its std is computed.
+    pub gpr_std: GprStd,
+    /// The sensor checks.
+    pub checks: CheckSettings,
+    /// The upright calibration.
+    pub calibration: CalibrationSettings,
+    /// Feed the tendon path's rate forward to the force loop.
+    pub velocity_feedforward: bool,
+}
 
 /// Why the tick could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -48,15 +111,51 @@ pub enum TickError {
     /// The knee pipeline.
     #[error(transparent)]
     Pipeline(#[from] exo_core::pipeline::PipelineError),
-    /// The fatigue parameters.
-    #[error("subject fatigue parameters: {0}")]
-    Fatigue(#[from] exo_core::fatigue::FatigueError),
-    /// The GPR model.
-    #[error("GPR model: {0}")]
-    Gpr(String),
-    /// MFAC or the force limits.
+    /// The leg model has more joints than a record holds.
+    #[error("the leg model has {joints} joints; a tick record holds at most {MAX_JOINTS}")]
+    TooManyJoints {
+        /// Its joints.
+        joints: usize,
+    },
+    /// The GPR fallback policy does not suit the model.
+    #[error("subject.gpr_max_std / gpr_box_margin: {0}")]
+    GprPolicy(#[source] exo_gpr::GprError),
+    /// The GPR model does not take the tick's two inputs.
+    #[error("the GPR model has {inputs} inputs; the controller feeds 2 (knee internal torque N*m, knee flexion rad)")]
+    GprInputs {
+        /// Its inputs.
+        inputs: usize,
+    },
+    /// An assistance-law setting (limits, fraction, MFAC).
     #[error("assistance law: {0}")]
-    Law(String),
+    LawSettings(#[from] exo_mfac::SettingsError),
+    /// MFAC could not be built.
+    #[error("assistance law: {0}")]
+    Mfac(#[from] exo_mfac::MfacError),
+}
+
+/// Why a settings change between ticks was refused (nothing changed).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SettingRefused {
+    /// A value outside the range the device allows.
+    #[error("{name} = {value} is outside [{lower}, {upper}]")]
+    OutOfRange {
+        /// The setting.
+        name: &'static str,
+        /// The value.
+        value: f64,
+        /// The lowest allowed.
+        lower: f64,
+        /// The highest allowed.
+        upper: f64,
+    },
+    /// The law refused the setting (its own message names it).
+    #[error("assistance law: {0}")]
+    Law(#[from] exo_mfac::SettingsError),
+    /// MFAC could not be rebuilt with it.
+    #[error("assistance law: {0}")]
+    Mfac(#[from] exo_mfac::MfacError),
 }
 
 /// What the tick hands to the force loop.
@@ -87,15 +186,26 @@ pub fn status_code(status: &AssistanceStatus) -> u8 {
     }
 }
 
+/// Code of the MFAC solver path in [`TickRecord::solver_path`].
+pub fn solver_path_code(path: SolvePath) -> SolverPathCode {
+    match path {
+        SolvePath::Fallback => SolverPathCode::Fallback,
+        SolvePath::Warm => SolverPathCode::Warm,
+        SolvePath::ActiveSet => SolverPathCode::ActiveSet,
+        SolvePath::Clarabel => SolverPathCode::Clarabel,
+    }
+}
+
 /// The three laws, built at start-up; the active one is switched between ticks.
 struct Laws {
     none: NoAssistance,
     constant: ConstantFraction,
     mfac: Mfac,
     mfac_builder: MfacSettingsBuilder,
+    w_r_range: (f64, f64),
     moment_arm: MomentArm,
     limits: ForceLimits,
-    active: LawKind,
+    active: Law,
 }
 
 /// The control tick's state.
@@ -103,7 +213,7 @@ pub struct ControlTick {
     estimator: ImuJointEstimator,
     pipeline: KneeTorquePipeline,
     gpr: AnyModel,
-    gpr_std: bool,
+    gpr_std: GprStd,
     fatigue: FatigueModel,
     laws: Laws,
     supervisor: Supervisor,
@@ -117,7 +227,7 @@ pub struct ControlTick {
     settle_ticks: u32,
     calibrating_for: u32,
     calibrated: bool,
-    last_flexion: Option<(f64, f64)>,
+    feedforward: TendonRateFeedforward,
     velocity_feedforward: bool,
     last_detected: u32,
     tick: u64,
@@ -130,89 +240,66 @@ impl core::fmt::Debug for ControlTick {
     }
 }
 
-fn mfac_builder(config: &Config, w_r: f64) -> MfacSettingsBuilder {
-    let m = &config.law.mfac;
-    let l = &config.limits;
-    MfacSettingsBuilder {
-        horizon: m.horizon as usize,
-        dt: CONTROL_PERIOD,
-        c_f: Some(config.subject.c_f),
-        r: config.subject.recovery_rate,
-        m_th: Some(config.subject.m_th),
-        v_m: m.v_m,
-        w_r,
-        w: m.w,
-        p_max: m.p_max,
-        f_min: l.f_min,
-        f_max: l.f_max,
-        df_max: l.df_max,
-        max_iterations: m.max_iterations,
-        ..MfacSettingsBuilder::default()
-    }
-}
-
-fn build_mfac(builder: &MfacSettingsBuilder, moment_arm: MomentArm) -> Result<Mfac, String> {
-    let settings: MfacSettings = builder.build().map_err(|e| e.to_string())?;
-    Mfac::with_moment_arm(settings, moment_arm).map_err(|e| e.to_string())
+fn build_mfac(builder: &MfacSettingsBuilder, moment_arm: MomentArm) -> Result<Mfac, SettingRefused> {
+    Ok(Mfac::with_moment_arm(builder.build()?, moment_arm)?)
 }
 
 impl ControlTick {
-    /// Builds the tick for `model` (the subject's leg) and `gpr` (its activation model) with the
-    /// validated `config`. Allocates everything the tick needs.
-    pub fn new(config: &Config, model: LegModel, mut gpr: AnyModel) -> Result<Self, TickError> {
+    /// Builds the tick for `model` (the subject's leg) and `gpr` (its activation model) with
+    /// `settings`. Allocates everything the tick needs.
+    pub fn new(settings: &TickSettings, model: LegModel, mut gpr: AnyModel) -> Result<Self, TickError> {
         let moment_arm = MomentArm::default();
         let estimator = ImuJointEstimator::new(&model, &ImuLayout::exo_muscle())?;
         let pipeline_config = PipelineConfig { moment_arm, ..PipelineConfig::default() };
         if model.nq() > MAX_JOINTS {
-            return Err(TickError::Law(format!("the leg model has {} joints; a tick record holds at most {MAX_JOINTS}", model.nq())));
+            return Err(TickError::TooManyJoints { joints: model.nq() });
         }
         let nq = model.nq();
         let pipeline = KneeTorquePipeline::new(model, &pipeline_config)?;
-        let policy = FallbackPolicy { box_margin: config.subject.gpr_box_margin, max_std: config.subject.gpr_max_std };
         let set = match &mut gpr {
-            AnyModel::Exact(m) => m.set_fallback_policy(policy),
-            AnyModel::Sparse(m) => m.set_fallback_policy(policy),
+            AnyModel::Exact(m) => m.set_fallback_policy(settings.gpr_policy),
+            AnyModel::Sparse(m) => m.set_fallback_policy(settings.gpr_policy),
         };
-        set.map_err(|e| TickError::Gpr(format!("subject.gpr_max_std / gpr_box_margin: {e}")))?;
-        if gpr.as_model_mut().n_inputs() != 2 {
-            return Err(TickError::Gpr(format!(
-                "the model has {} inputs; the controller feeds 2 (knee internal torque N*m, knee flexion rad)",
-                gpr.as_model_mut().n_inputs()
-            )));
+        set.map_err(TickError::GprPolicy)?;
+        let inputs = gpr.as_model_mut().n_inputs();
+        if inputs != 2 {
+            return Err(TickError::GprInputs { inputs });
         }
-        let s = &config.subject;
-        let fatigue = FatigueModel::new(FatigueParams::new(s.c_f, s.recovery_rate, s.m_th)?);
-        let l = &config.limits;
-        let limits = ForceLimits::new(l.f_min, l.f_max, l.df_max).map_err(|e| TickError::Law(format!("limits: {e}")))?;
-        let fraction = match config.law_kind() {
-            LawKind::Constant(f) => f,
+        let fatigue = FatigueModel::new(settings.fatigue);
+        let limits = settings.limits;
+        let fraction = match settings.law {
+            Law::Constant { fraction } => fraction,
             _ => exo_mfac::PAPER_CONSTANT_FRACTION,
         };
-        let builder = mfac_builder(config, config.law.mfac.w_r);
-        let mfac = build_mfac(&builder, moment_arm).map_err(TickError::Law)?;
+        let mfac = Mfac::with_moment_arm(settings.mfac.build()?, moment_arm)?;
         let history_cap = mfac.settings().history_len().min(MAX_HORIZON + 8);
         let laws = Laws {
             none: NoAssistance::new(limits),
-            constant: ConstantFraction::new(limits, fraction, moment_arm).map_err(|e| TickError::Law(e.to_string()))?,
+            constant: ConstantFraction::new(limits, fraction, moment_arm)?,
             mfac,
-            mfac_builder: builder,
+            mfac_builder: settings.mfac.clone(),
+            w_r_range: settings.w_r_range,
             moment_arm,
             limits,
-            active: config.law_kind(),
+            active: settings.law,
         };
-        let settle_ticks = (config.calibration.settle_s / CONTROL_PERIOD).round() as u32;
-        let calibration_ticks = settle_ticks + (config.calibration.seconds / CONTROL_PERIOD).round().max(1.0) as u32;
-        let supervisor =
-            Supervisor::new(SupervisorSettings { f_min: l.f_min, f_max: l.f_max, df_max: l.df_max, calibration_ticks });
+        let settle_ticks = settings.calibration.settle_ticks();
+        let calibration_ticks = settings.calibration.ticks();
+        let supervisor = Supervisor::new(SupervisorSettings {
+            f_min: limits.f_min(),
+            f_max: limits.f_max(),
+            df_max: limits.df_max(),
+            calibration_ticks,
+        });
         Ok(Self {
             estimator,
             pipeline,
-            gpr_std: config.subject.gpr_std == "exact",
+            gpr_std: settings.gpr_std,
             gpr,
             fatigue,
             laws,
             supervisor,
-            checks: SensorChecks::new(config.checks, OVER_TENSION * config.limits.f_max),
+            checks: SensorChecks::new(settings.checks, OVER_TENSION * limits.f_max()),
             nq,
             q: [0.0; MAX_JOINTS],
             history: [0.0; MAX_HORIZON + 8],
@@ -222,8 +309,8 @@ impl ControlTick {
             settle_ticks,
             calibrating_for: 0,
             calibrated: false,
-            last_flexion: None,
-            velocity_feedforward: config.force_loop.velocity_feedforward,
+            feedforward: TendonRateFeedforward::new(CONTROL_PERIOD),
+            velocity_feedforward: settings.velocity_feedforward,
             last_detected: 0,
             tick: 0,
             record: TickRecord::default(),
@@ -251,13 +338,18 @@ impl ControlTick {
     }
 
     /// The active law.
-    pub fn law(&self) -> LawKind {
+    pub fn law(&self) -> Law {
         self.laws.active
     }
 
     /// w_r in use.
     pub fn w_r(&self) -> f64 {
         self.laws.mfac_builder.w_r
+    }
+
+    /// The range w_r may be set to.
+    pub fn w_r_range(&self) -> (f64, f64) {
+        self.laws.w_r_range
     }
 
     /// The fraction of the constant law.
@@ -275,14 +367,16 @@ impl ControlTick {
         &self.laws.limits
     }
 
-    /// Switches the law between ticks (the next tick uses it). A fraction outside [0, 1] is
-    /// refused with the reason and nothing changes.
-    pub fn set_law(&mut self, law: LawKind) -> Result<(), String> {
-        if let LawKind::Constant(f) = law {
-            self.laws.constant =
-                ConstantFraction::new(self.laws.limits, f, self.laws.moment_arm).map_err(|e| format!("law.constant.fraction: {e}"))?;
+    /// Switches the law between ticks (the next tick uses it). A constant fraction outside
+    /// [0, 1] is refused with that range and nothing changes.
+    pub fn set_law(&mut self, law: Law) -> Result<(), SettingRefused> {
+        if let Law::Constant { fraction } = law {
+            if !(fraction.is_finite() && (0.0..=1.0).contains(&fraction)) {
+                return Err(SettingRefused::OutOfRange { name: "constant fraction", value: fraction, lower: 0.0, upper: 1.0 });
+            }
+            self.laws.constant = ConstantFraction::new(self.laws.limits, fraction, self.laws.moment_arm)?;
         }
-        if law == LawKind::Mfac && self.laws.active != LawKind::Mfac {
+        if law == Law::Mfac && self.laws.active != Law::Mfac {
             // Its plan and warm start belong to the ticks it ran.
             self.laws.mfac.reset();
         }
@@ -291,8 +385,13 @@ impl ControlTick {
     }
 
     /// Sets w_r (eq 29) between ticks: MFAC is rebuilt with it (this allocates, once per
-    /// command, outside the tick). Refused with the reason, changing nothing, when out of range.
-    pub fn set_w_r(&mut self, w_r: f64) -> Result<(), String> {
+    /// command, outside the tick). Outside [`Self::w_r_range`], or refused by MFAC, it is
+    /// refused with the reason and nothing changes.
+    pub fn set_w_r(&mut self, w_r: f64) -> Result<(), SettingRefused> {
+        let (lower, upper) = self.laws.w_r_range;
+        if !(w_r.is_finite() && (lower..=upper).contains(&w_r)) {
+            return Err(SettingRefused::OutOfRange { name: "w_r", value: w_r, lower, upper });
+        }
         let mut builder = self.laws.mfac_builder.clone();
         builder.w_r = w_r;
         let mfac = build_mfac(&builder, self.laws.moment_arm)?;
@@ -302,7 +401,7 @@ impl ControlTick {
     }
 
     /// Whether a reset would be accepted now.
-    pub fn check_reset(&self) -> Result<(), crate::supervisor::ResetRefused> {
+    pub fn check_reset(&self) -> Result<(), ResetRefused> {
         self.supervisor.check_reset(self.last_detected)
     }
 
@@ -336,12 +435,7 @@ impl ControlTick {
         };
         r.n_joints = self.nq as u32;
         r.force_loop_faults = force_loop_faults;
-        r.request = match request {
-            Request::None => 0,
-            Request::EmergencyStop => 1,
-            Request::Stop => 2,
-            Request::Reset => 3,
-        };
+        r.request = request.code();
         let mut readings = [EulerYpr::default(); 4];
         for (k, imu) in frame.imus.iter().enumerate() {
             readings[k] = imu.value;
@@ -349,17 +443,17 @@ impl ControlTick {
             r.imu_euler_deg[3 * k + 1] = imu.value.pitch_deg;
             r.imu_euler_deg[3 * k + 2] = imu.value.roll_deg;
             r.sensor_time_ns[sensor::IMU0 + k] = stamp(imu.timestamp);
-            r.sensor_status[sensor::IMU0 + k] = imu.status;
+            r.sensor_status[sensor::IMU0 + k] = status(imu);
         }
         r.wrench_front = frame.wrench_front.value;
         r.wrench_rear = frame.wrench_rear.value;
         r.sensor_time_ns[sensor::WRENCH_FRONT] = stamp(frame.wrench_front.timestamp);
         r.sensor_time_ns[sensor::WRENCH_REAR] = stamp(frame.wrench_rear.timestamp);
         r.sensor_time_ns[sensor::LOAD_CELL] = stamp(frame.load_cell.timestamp);
-        r.sensor_status[sensor::WRENCH_FRONT] = frame.wrench_front.status;
-        r.sensor_status[sensor::WRENCH_REAR] = frame.wrench_rear.status;
-        r.sensor_status[sensor::LOAD_CELL] = frame.load_cell.status;
-        r.sensor_status[sensor::ACTUATOR] = frame.actuator.status;
+        r.sensor_status[sensor::WRENCH_FRONT] = status(&frame.wrench_front);
+        r.sensor_status[sensor::WRENCH_REAR] = status(&frame.wrench_rear);
+        r.sensor_status[sensor::LOAD_CELL] = status(&frame.load_cell);
+        r.sensor_status[sensor::ACTUATOR] = status(&frame.actuator);
         r.force_measured = frame.load_cell.value;
         r.motor_position = frame.actuator.value.position;
         r.motor_velocity = frame.actuator.value.velocity;
@@ -394,11 +488,7 @@ impl ControlTick {
             FatigueMode::Fatigue => FatigueModeCode::Fatigue as u8,
             _ => FatigueModeCode::Recovery as u8,
         };
-        r.law = match self.laws.active {
-            LawKind::None => LawCode::None,
-            LawKind::Constant(_) => LawCode::Constant,
-            LawKind::Mfac => LawCode::Mfac,
-        } as u8;
+        r.law = self.laws.active.code() as u8;
         self.tick += 1;
         self.checks.set_motor_enabled(decision.motor_enabled);
         TickOutput { force_ref: r.force_ref, motor_enabled: decision.motor_enabled, velocity_ff }
@@ -431,7 +521,10 @@ impl ControlTick {
         let mut bits = 0;
         let x = [knee.tau_hat, knee.flexion];
         let model = self.gpr.as_model_mut();
-        let estimate = if self.gpr_std { model.estimate(&x) } else { model.estimate_mean_only(&x) };
+        let estimate = match self.gpr_std {
+            GprStd::Exact => model.estimate(&x),
+            GprStd::MeanOnly => model.estimate_mean_only(&x),
+        };
         let e = match estimate {
             Ok(est) => {
                 if est.outside_training_data() {
@@ -459,20 +552,20 @@ impl ControlTick {
         };
         let started = std::time::Instant::now();
         let (force, status) = match self.laws.active {
-            LawKind::None => {
+            Law::None => {
                 let o = self.laws.none.step(&input);
                 (o.f_ref, o.status)
             }
-            LawKind::Constant(_) => {
+            Law::Constant { .. } => {
                 let o = self.laws.constant.step(&input);
                 (o.f_ref, o.status)
             }
-            LawKind::Mfac => {
+            Law::Mfac => {
                 let o = self.laws.mfac.solve(&input);
                 let r = &mut self.record;
                 // The work of this tick: Clarabel QP solves, usually none, plus active-set steps.
                 r.solver_iterations = o.iterations.saturating_add(o.active_set_iterations);
-                r.solver_path = crate::record::SolverPathCode::from(o.path) as u8;
+                r.solver_path = solver_path_code(o.path) as u8;
                 r.solver_cost = o.cost.unwrap_or(f64::NAN);
                 let m = &self.laws.mfac;
                 let n = m.p().len().min(MAX_HORIZON);
@@ -520,25 +613,21 @@ impl ControlTick {
         }
     }
 
-    /// The force loop's set-point velocity from the knee's flexion rate (smoothed over 30 ms):
-    /// `-L_a(theta) dtheta/dt` (eq 5).
+    /// The force loop's set-point velocity from the knee's flexion rate (eq 5).
     fn feedforward(&mut self, knee: Option<&KneeState>) -> f64 {
-        let Some(knee) = knee.filter(|_| self.velocity_feedforward) else {
-            self.last_flexion = None;
-            return 0.0;
-        };
-        let rate = match self.last_flexion {
-            Some((previous, smoothed)) => {
-                let alpha = CONTROL_PERIOD / (CONTROL_PERIOD + 0.03);
-                smoothed + alpha * ((knee.flexion - previous) / CONTROL_PERIOD - smoothed)
+        match knee.filter(|_| self.velocity_feedforward) {
+            Some(knee) => self.feedforward.update(knee.flexion, knee.moment_arm),
+            None => {
+                self.feedforward.reset();
+                0.0
             }
-            None => 0.0,
-        };
-        self.last_flexion = Some((knee.flexion, rate));
-        -knee.moment_arm * rate
+        }
     }
 }
 
 fn stamp(d: Duration) -> u64 {
     u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
+
+#[cfg(test)]
+mod tests;

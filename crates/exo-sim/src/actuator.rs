@@ -30,7 +30,7 @@
 
 use exo_core::knee::MomentArm;
 
-use crate::actuator::{ActuatorCommand, CommandMode, FaultFlags};
+use exo_hal::{ActuatorCommand, CommandMode, FaultFlags};
 
 /// Parameters of the motor, drum, tendon and drive.
 #[derive(Debug, Clone, Copy, PartialEq)]

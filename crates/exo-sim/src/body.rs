@@ -28,7 +28,7 @@ use exo_core::model::{FrameId, LegModel};
 use exo_core::knee::{device_torque, internal_knee_torque};
 use exo_core::pipeline::{KneeState, KneeTorquePipeline, PipelineConfig, PipelineError};
 
-use super::motion::Posture;
+use crate::motion::Posture;
 
 /// Number of joints of the leg model (eq 1).
 pub const NQ: usize = 5;

@@ -9,7 +9,7 @@
 
 use core::time::Duration;
 
-use crate::{ErrorKind, FaultFlags};
+use exo_hal::{ErrorKind, FaultFlags};
 
 /// The simulator's IMUs, in [`exo_core::imu::ImuLayout::exo_muscle`] order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -109,8 +109,10 @@ pub enum FaultTarget {
     Actuator(ActuatorFault),
 }
 
-/// One fault over a time window.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One fault over a time window. In a configuration file it is a `[[sim.faults]]` entry
+/// ([`FaultEntry`]), converted once, at load.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(try_from = "FaultEntry")]
 pub struct ScheduledFault {
     /// What happens.
     pub target: FaultTarget,
@@ -244,5 +246,190 @@ impl SensorFault {
             Self::Disconnected => Some(ErrorKind::Disconnected),
             _ => None,
         }
+    }
+}
+
+/// The device a `[[sim.faults]]` entry strikes, as the configuration names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+pub enum FaultSite {
+    /// `imu.thigh`.
+    #[serde(rename = "imu.thigh")]
+    ImuThigh,
+    /// `imu.calf`.
+    #[serde(rename = "imu.calf")]
+    ImuCalf,
+    /// `imu.rear_shoe`.
+    #[serde(rename = "imu.rear_shoe")]
+    ImuRearShoe,
+    /// `imu.front_shoe`.
+    #[serde(rename = "imu.front_shoe")]
+    ImuFrontShoe,
+    /// `wrench.front`.
+    #[serde(rename = "wrench.front")]
+    WrenchFront,
+    /// `wrench.rear`.
+    #[serde(rename = "wrench.rear")]
+    WrenchRear,
+    /// `load_cell`.
+    #[serde(rename = "load_cell")]
+    LoadCell,
+    /// `actuator`.
+    #[serde(rename = "actuator")]
+    Actuator,
+}
+
+impl FaultSite {
+    /// The sensor, or `None` for the actuator.
+    pub fn sensor(self) -> Option<SensorId> {
+        Some(match self {
+            Self::ImuThigh => SensorId::Imu(ImuSite::Thigh),
+            Self::ImuCalf => SensorId::Imu(ImuSite::Calf),
+            Self::ImuRearShoe => SensorId::Imu(ImuSite::RearShoe),
+            Self::ImuFrontShoe => SensorId::Imu(ImuSite::FrontShoe),
+            Self::WrenchFront => SensorId::WrenchFront,
+            Self::WrenchRear => SensorId::WrenchRear,
+            Self::LoadCell => SensorId::LoadCell,
+            Self::Actuator => return None,
+        })
+    }
+}
+
+/// What a `[[sim.faults]]` entry does, as the configuration names it: a sensor fault
+/// ([`SensorFault`]) or an actuator fault ([`ActuatorFault`], a drive flag by its name).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// Sensor: [`SensorFault::Timeout`].
+    Timeout,
+    /// Sensor: [`SensorFault::Disconnected`].
+    Disconnected,
+    /// Sensor: [`SensorFault::NotANumber`].
+    Nan,
+    /// Sensor: [`SensorFault::FreezeTimestamp`].
+    FreezeTimestamp,
+    /// Sensor: [`SensorFault::FreezeValue`].
+    FreezeValue,
+    /// Sensor: [`SensorFault::Spike`] by `magnitude`.
+    Spike,
+    /// Sensor: [`SensorFault::Late`] by `delay_ms`.
+    Late,
+    /// Actuator: [`ActuatorFault::Unresponsive`].
+    Unresponsive,
+    /// Actuator: [`FaultFlags::OVER_CURRENT`].
+    OverCurrent,
+    /// Actuator: [`FaultFlags::OVER_TEMPERATURE`].
+    OverTemperature,
+    /// Actuator: [`FaultFlags::FOLLOWING_ERROR`].
+    FollowingError,
+    /// Actuator: [`FaultFlags::POSITION_LIMIT`].
+    PositionLimit,
+    /// Actuator: [`FaultFlags::UNDER_VOLTAGE`].
+    UnderVoltage,
+    /// Actuator: [`FaultFlags::DRIVE`].
+    Drive,
+}
+
+/// Spike magnitude unless configured (deg of yaw, N).
+pub const DEFAULT_SPIKE: f64 = 100.0;
+/// Delay of a late sensor unless configured, ms.
+pub const DEFAULT_DELAY_MS: f64 = 50.0;
+
+/// A `[[sim.faults]]` entry as written in the file; [`ScheduledFault`] is what it means.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultEntry {
+    /// The device.
+    pub target: FaultSite,
+    /// What it does.
+    pub kind: FaultKind,
+    /// Start, s of simulated time, in [0, 86400].
+    pub start_s: f64,
+    /// Length, s, in (0, 86400]; absent: to the end.
+    pub duration_s: Option<f64>,
+    /// Spike magnitude (deg of yaw, N), in [-1e4, 1e4]. Default [`DEFAULT_SPIKE`].
+    pub magnitude: Option<f64>,
+    /// Late delay, ms, in (0, 250]. Default [`DEFAULT_DELAY_MS`].
+    pub delay_ms: Option<f64>,
+}
+
+/// Why a `[[sim.faults]]` entry means nothing.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FaultEntryError {
+    /// A number out of its range.
+    #[error("{key} = {value} is outside {allowed}")]
+    OutOfRange {
+        /// The key of the entry.
+        key: &'static str,
+        /// The value.
+        value: f64,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+    /// A kind that does not apply to the target.
+    #[error("kind {kind:?} does not apply to {target:?}: {allowed}")]
+    KindForTarget {
+        /// The kind.
+        kind: FaultKind,
+        /// The target.
+        target: FaultSite,
+        /// The kinds that do.
+        allowed: &'static str,
+    },
+}
+
+const SENSOR_KINDS: &str = "a sensor takes timeout, disconnected, nan, freeze_timestamp, freeze_value, spike or late";
+const ACTUATOR_KINDS: &str =
+    "the actuator takes unresponsive, over_current, over_temperature, following_error, position_limit, under_voltage or drive";
+
+fn within(key: &'static str, value: f64, lo: f64, hi: f64, open_low: bool, allowed: &'static str) -> Result<f64, FaultEntryError> {
+    let above = if open_low { value > lo } else { value >= lo };
+    if value.is_finite() && above && value <= hi { Ok(value) } else { Err(FaultEntryError::OutOfRange { key, value, allowed }) }
+}
+
+impl TryFrom<FaultEntry> for ScheduledFault {
+    type Error = FaultEntryError;
+
+    fn try_from(e: FaultEntry) -> Result<Self, Self::Error> {
+        let start = Duration::from_secs_f64(within("start_s", e.start_s, 0.0, 86_400.0, false, "[0, 86400]")?);
+        let duration = match e.duration_s {
+            Some(d) => Some(Duration::from_secs_f64(within("duration_s", d, 0.0, 86_400.0, true, "(0, 86400]")?)),
+            None => None,
+        };
+        let magnitude = within("magnitude", e.magnitude.unwrap_or(DEFAULT_SPIKE), -1e4, 1e4, false, "[-10000, 10000]")?;
+        let delay_ms = within("delay_ms", e.delay_ms.unwrap_or(DEFAULT_DELAY_MS), 0.0, 250.0, true, "(0, 250]")?;
+        let wrong = |allowed| FaultEntryError::KindForTarget { kind: e.kind, target: e.target, allowed };
+        let target = match e.target.sensor() {
+            Some(id) => FaultTarget::Sensor(
+                id,
+                match e.kind {
+                    FaultKind::Timeout => SensorFault::Timeout,
+                    FaultKind::Disconnected => SensorFault::Disconnected,
+                    FaultKind::Nan => SensorFault::NotANumber,
+                    FaultKind::FreezeTimestamp => SensorFault::FreezeTimestamp,
+                    FaultKind::FreezeValue => SensorFault::FreezeValue,
+                    FaultKind::Spike => SensorFault::Spike { magnitude },
+                    FaultKind::Late => SensorFault::Late { delay: Duration::from_secs_f64(delay_ms / 1e3) },
+                    _ => return Err(wrong(SENSOR_KINDS)),
+                },
+            ),
+            None => FaultTarget::Actuator(match e.kind {
+                FaultKind::Unresponsive => ActuatorFault::Unresponsive,
+                FaultKind::OverCurrent => ActuatorFault::Flags(FaultFlags::OVER_CURRENT),
+                FaultKind::OverTemperature => ActuatorFault::Flags(FaultFlags::OVER_TEMPERATURE),
+                FaultKind::FollowingError => ActuatorFault::Flags(FaultFlags::FOLLOWING_ERROR),
+                FaultKind::PositionLimit => ActuatorFault::Flags(FaultFlags::POSITION_LIMIT),
+                FaultKind::UnderVoltage => ActuatorFault::Flags(FaultFlags::UNDER_VOLTAGE),
+                FaultKind::Drive => ActuatorFault::Flags(FaultFlags::DRIVE),
+                _ => return Err(wrong(ACTUATOR_KINDS)),
+            }),
+        };
+        Ok(Self { target, start, duration })
+    }
+}
+
+impl FromIterator<ScheduledFault> for FaultSchedule {
+    fn from_iter<I: IntoIterator<Item = ScheduledFault>>(faults: I) -> Self {
+        Self { faults: faults.into_iter().collect() }
     }
 }

@@ -1,3 +1,5 @@
+#![doc = include_str!("../README.md")]
+
 //! The simulated backend: a virtual human wearing (or not) a virtual Exo-Muscle, behind the same
 //! device traits as the hardware, so the controller runs unchanged against it (embassy's
 //! `MockDriver` and copper-rs's sim mode: the simulator replaces only sensors and actuators).
@@ -27,7 +29,7 @@ mod ports;
 pub mod record;
 pub mod rng;
 pub mod sensors;
-pub mod session;
+mod settings;
 pub mod subject;
 
 use core::time::Duration;
@@ -45,13 +47,17 @@ use exo_core::signal::SignalError;
 
 pub use actuator::{ActuatorModel, ActuatorParams, ActuatorTruth};
 pub use body::{Body, BodyState};
-pub use faults::{ActuatorFault, FaultSchedule, ImuSite, SensorFault, SensorId};
+pub use faults::{
+    ActuatorFault, FaultEntry, FaultEntryError, FaultKind, FaultSchedule, FaultSite, FaultTarget, ImuSite, ScheduledFault, SensorFault,
+    SensorId,
+};
 pub use motion::{MotionKind, MotionPlan, Posture};
 pub use ports::{SimActuator, SimClock, SimDeviceError, SimDevices, SimImu, SimLoadCell, SimWrenchSensor};
 pub use sensors::{ImuNoise, LoadCellSpec, WrenchSpec};
+pub use settings::{Pace, SimSettings, SimSettingsError, SubjectChoice, TEMPLATE_URDF};
 pub use subject::{ActivationMap, Physiology, Preset, SubjectSpec};
 
-use crate::{ActuatorState, ErrorKind, Stamped};
+use exo_hal::{ActuatorState, ErrorKind, Stamped};
 use faults::MAX_DELAY;
 use ports::{Ports, SensorPort};
 use rng::{OrnsteinUhlenbeck, Rng};

@@ -13,29 +13,37 @@
 //! [`CALIBRATION_STANCE_S`] seconds of exact upright stance (q = 0), when the IMUs are zeroed as
 //! in Sec. III. Building a plan allocates; evaluating it does not.
 
-use super::rng::Rng;
+use crate::rng::Rng;
 
 /// Length of the upright stance at the start of every plan, s.
 pub const CALIBRATION_STANCE_S: f64 = 1.0;
 
-/// Which motion.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// Which motion; in a configuration file by its [`id`](Self::id).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Deserialize)]
 pub enum MotionKind {
     /// M1: stand to squat (Sec. III-A).
+    #[serde(rename = "m1")]
     M1StandToSquat,
     /// M2: lift 15 kg from the ground to a desk at the side.
+    #[serde(rename = "m2")]
     M2LiftSide,
     /// M3: lift 15 kg from the ground to a desk in front.
+    #[serde(rename = "m3")]
     M3LiftFront,
     /// M4: step onto stairs of different heights.
+    #[serde(rename = "m4")]
     M4Stairs,
     /// Static squat, held until [`MotionPlan::release`] (Sec. III-C).
+    #[serde(rename = "static_squat")]
     StaticSquat,
     /// Periodic squat: hold 3 s, 3 s standing, eight cycles (Sec. III-C).
+    #[serde(rename = "periodic_squat")]
     PeriodicSquat,
     /// Stair stepping onto a brick: hold 3 s, 2 s rest, eight cycles (Sec. III-C).
+    #[serde(rename = "stair_stepping")]
     StairStepping,
     /// Standing still (for tests and calibration).
+    #[serde(rename = "stand")]
     Stand,
 }
 

@@ -12,8 +12,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use exo_core::imu::EulerYpr;
 use exo_core::kinematics::Wrench;
 
-use super::faults::{ImuSite, SensorId};
-use crate::{
+use crate::faults::{ImuSite, SensorId};
+use exo_hal::{
     ActuatorCommand, ActuatorState, Clock, ErrorKind, ErrorType, LoadCell, OrientationSensor, Stamped,
     TendonActuator, WrenchSensor,
 };
@@ -28,7 +28,7 @@ pub struct SimDeviceError {
     pub kind: ErrorKind,
 }
 
-impl crate::Error for SimDeviceError {
+impl exo_hal::Error for SimDeviceError {
     fn kind(&self) -> ErrorKind {
         self.kind
     }

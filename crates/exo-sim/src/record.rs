@@ -4,8 +4,10 @@
 //! The subject performs M1-M4 without the device, as in the paper. Each motion is its own run
 //! (its own seed stream), processed as the lab does it: the IMUs are zeroed on the upright
 //! stance at the start, then at 200 Hz the knee flexion angle comes from the IMUs (eq 1) and the
-//! knee torque from the FT sensors (eq 3) through [`Session`] and the foundation's pipeline,
-//! while the raw EMG is sampled at 1000 Hz. An MVC trial (`MVC_emg.csv`: rest, ramp to full
+//! knee torque from the FT sensors (eq 3), read through the device traits and processed offline
+//! by exo-core's [`ImuJointEstimator`] and [`KneeTorquePipeline`] (no device, so no control
+//! loop: the same processing a lab applies to its recorded sensors), while the raw EMG is
+//! sampled at 1000 Hz. An MVC trial (`MVC_emg.csv`: rest, ramp to full
 //! activation, hold, relax) gives the MVC; the rest baseline is the mean envelope of a relaxed
 //! trial, processed with the chain of Fig. 5 ([`exo_core::signal`]).
 //!
@@ -19,14 +21,18 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use exo_core::signal::{Band, Phase, butter, envelope, sosfilt};
+use core::time::Duration;
 
-use super::motion::{CALIBRATION_STANCE_S, MotionKind};
-use super::rng::{Rng, splitmix64};
-use super::sensors::EmgSynth;
-use super::session::{Session, SessionError, SessionSettings};
-use super::subject::SubjectSpec;
-use super::{DT, SimConfig, Simulator};
+use exo_core::imu::{EulerYpr, ImuError, ImuJointEstimator, ImuLayout};
+use exo_core::pipeline::{KneeState, KneeTorquePipeline, PipelineConfig, PipelineError, PipelineInput};
+use exo_core::signal::{Band, Phase, butter, envelope, sosfilt};
+use exo_hal::{Clock, OrientationSensor, WrenchSensor};
+
+use crate::motion::{CALIBRATION_STANCE_S, MotionKind};
+use crate::rng::{Rng, splitmix64};
+use crate::sensors::EmgSynth;
+use crate::subject::SubjectSpec;
+use crate::{DT, SimConfig, SimDevices, SimError, Simulator};
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -34,7 +40,16 @@ use super::{DT, SimConfig, Simulator};
 pub enum RecordError {
     /// The simulation.
     #[error(transparent)]
-    Session(#[from] SessionError),
+    Sim(#[from] SimError),
+    /// The IMU estimator (layout or calibration).
+    #[error("IMU joint estimator: {0}")]
+    Imu(#[from] ImuError),
+    /// The knee pipeline.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    /// A sensor failed during the upright calibration.
+    #[error("calibration: {0}")]
+    Calibration(crate::SimDeviceError),
     /// A file could not be written.
     #[error("cannot write {path}: {source}")]
     Io {
@@ -126,6 +141,60 @@ fn mvc_profile(t: f64) -> f64 {
 }
 
 const MVC_TRIAL_S: f64 = 6.0;
+/// Knee samples every 5 ms (200 Hz, the rate of the IMUs and FT sensors).
+pub const KNEE_DIVISOR: u32 = 5;
+/// A reading older than this is not used (a sample is published every 5 ms).
+const MAX_AGE: Duration = Duration::from_millis(20);
+
+/// The lab's offline processing of the recorded sensors: IMUs -> q and gravity (eq 1), shoe
+/// wrenches -> knee torque (eq 3), with exo-core's estimator and pipeline. The device is not
+/// worn: no cable force. A device that is worn runs the controller's own tick instead.
+#[derive(Debug)]
+pub struct OfflineSensing {
+    devices: SimDevices,
+    estimator: ImuJointEstimator,
+    pipeline: KneeTorquePipeline,
+    q: [f64; crate::body::NQ],
+}
+
+impl OfflineSensing {
+    /// Builds the processing on the subject's model and zeroes the IMUs on the plan's upright
+    /// stance (samples from 0.2 s to 0.1 s before its end), stepping `sim` through it.
+    pub fn calibrated(sim: &mut Simulator) -> Result<Self, RecordError> {
+        let model = sim.model().clone();
+        let mut estimator = ImuJointEstimator::new(&model, &ImuLayout::exo_muscle())?;
+        let config = PipelineConfig { moment_arm: sim.config().moment_arm, ..PipelineConfig::default() };
+        let pipeline = KneeTorquePipeline::new(model, &config)?;
+        let mut devices = sim.devices();
+        let mut samples: Vec<[EulerYpr; 4]> = Vec::new();
+        while sim.truth().time < CALIBRATION_STANCE_S - 0.1 {
+            let truth = sim.step()?;
+            if truth.sensors_sampled && truth.time >= 0.2 {
+                let mut reading = [EulerYpr::default(); 4];
+                for (r, imu) in reading.iter_mut().zip(devices.imus.iter_mut()) {
+                    *r = imu.read_orientation().map_err(RecordError::Calibration)?.value;
+                }
+                samples.push(reading);
+            }
+        }
+        estimator.calibrate_average(&samples)?;
+        Ok(Self { devices, estimator, pipeline, q: [0.0; crate::body::NQ] })
+    }
+
+    /// The knee state of the latest samples; `None` when a reading is missing or stale.
+    pub fn sense(&mut self) -> Option<KneeState> {
+        let now = self.devices.clock.now();
+        let mut readings = [EulerYpr::default(); 4];
+        for (r, imu) in readings.iter_mut().zip(self.devices.imus.iter_mut()) {
+            *r = imu.read_fresh(now, MAX_AGE).ok()?.value;
+        }
+        let gravity_base = self.estimator.estimate(&readings, &mut self.q).ok()?;
+        let wrench_front = self.devices.wrench_front.read_fresh(now, MAX_AGE).ok()?.value;
+        let wrench_rear = self.devices.wrench_rear.read_fresh(now, MAX_AGE).ok()?.value;
+        let input = PipelineInput { q: &self.q, gravity_base, wrench_front, wrench_rear, cable_force: 0.0 };
+        self.pipeline.evaluate(&input).ok()
+    }
+}
 const REST_TRIAL_S: f64 = 6.0;
 
 /// The envelope of Fig. 5 as `exo-train` computes it (band-pass N = 4 causal, rectify, 1 Hz
@@ -153,8 +222,8 @@ pub fn record(
         let mut config = SimConfig::new(subject.clone(), template_urdf, kind);
         config.seed = seed;
         knee_rate = 1.0 / (DT * f64::from(config.sensor_divisor));
-        let sim = Simulator::new(config).map_err(SessionError::from)?;
-        let settings = SessionSettings { control_divisor: 5, ..SessionSettings::default() };
+        let mut sim = Simulator::new(config)?;
+        let mut sensing = OfflineSensing::calibrated(&mut sim)?;
         let id = motion_file_id(kind);
         let mut emg = Csv::create(folder, &format!("{id}_emg.csv"), "t,emg")?;
         let mut knee = Csv::create(folder, &format!("{id}_knee.csv"), "t,knee_angle,knee_torque,knee_internal_torque")?;
@@ -163,13 +232,15 @@ pub fn record(
         } else {
             None
         };
-        let mut session = Session::new(sim, settings)?;
         let (mut n_emg, mut n_knee) = (0, 0);
         let mut first_emg = None;
-        // Both files start where the session hands over after calibrating (t = 0.9 s).
-        let mut law = |_: &super::session::ControlInput| 0.0;
-        while !session.sim().finished() {
-            let truth = *session.step(&mut law)?;
+        // Both files start where the calibration hands over (t = 0.9 s). The knee is sampled
+        // every sensor period, just before the step, on the samples published by the last one.
+        while !sim.finished() {
+            let time = sim.truth().time;
+            let step = (time / DT).round() as u64;
+            let sensed = if step.is_multiple_of(u64::from(KNEE_DIVISOR)) { sensing.sense() } else { None };
+            let truth = *sim.step()?;
             emg.line(format_args!("{:.3},{:.1}", truth.time, truth.emg_uv))?;
             n_emg += 1;
             let first_emg = *first_emg.get_or_insert(truth.time);
@@ -185,13 +256,9 @@ pub fn record(
                     truth.body.knee.tau_kf
                 ))?;
             }
-            // The control tick before this step read the sensors sampled at its start.
             // Knee samples lie within the EMG's time span.
-            let tick = session.last_tick().filter(|k| (k.time - (truth.time - DT)).abs() < 0.5 * DT && k.time >= first_emg);
-            if let Some(tick) = tick
-                && let Some(k) = tick.knee
-            {
-                knee.line(format_args!("{:.3},{:.5},{:.3},{:.3}", tick.time, k.flexion, k.tau_kf, k.tau_hat))?;
+            if let Some(k) = sensed.filter(|_| time >= first_emg) {
+                knee.line(format_args!("{:.3},{:.5},{:.3},{:.3}", time, k.flexion, k.tau_kf, k.tau_hat))?;
                 n_knee += 1;
             }
         }
@@ -199,7 +266,7 @@ pub fn record(
         if let Some(t) = truth_csv {
             summary.bytes += t.finish()?;
         }
-        summary.motions.push((id.clone(), session.sim().truth().time - CALIBRATION_STANCE_S, n_knee, n_emg));
+        summary.motions.push((id.clone(), sim.truth().time - CALIBRATION_STANCE_S, n_knee, n_emg));
         descriptions.push((id, kind.description()));
     }
 
@@ -234,7 +301,7 @@ pub fn record(
         "knee": {"sample_rate_hz": knee_rate, "angle_unit": "rad", "torque_unit": "N*m"},
         "motions": motions,
         "notes": format!(
-            "simulated by exo-hal (exo sim record), seed {}; device not worn; knee angle and torque from the simulated IMUs and FT sensors through eqs 1 and 3",
+            "simulated by exo-sim (exo sim record), seed {}; device not worn; knee angle and torque from the simulated IMUs and FT sensors through eqs 1 and 3",
             options.seed
         ),
     });

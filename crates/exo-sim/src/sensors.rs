@@ -20,7 +20,7 @@ use exo_core::imu::EulerYpr;
 use exo_core::kinematics::Wrench;
 use exo_core::signal::{Band, SignalError, SosFilter, butter};
 
-use super::rng::{OrnsteinUhlenbeck, Rng};
+use crate::rng::{OrnsteinUhlenbeck, Rng};
 
 /// IMU error model.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,6 +124,27 @@ pub struct WrenchSpec {
 }
 
 impl WrenchSpec {
+    /// The largest error the quantization of the shoe's two sensors (`ft_front`, `ft_rear`)
+    /// puts on the torque of joint `joint` through eq 3 at `q`: each component off by half a
+    /// resolution step, mapped by the sensor frames' Jacobians. `None` if the model lacks the
+    /// joint or a frame, or `q` does not fit it. Allocates (a test oracle, not for a loop).
+    pub fn quantization_bound(&self, model: &exo_core::model::LegModel, q: &[f64], joint: &str) -> Option<f64> {
+        let mut data = exo_core::kinematics::KinematicsData::new(model);
+        model.forward_kinematics(&mut data, q).ok()?;
+        let joint = model.joint_index(joint).ok()?;
+        let half = [self.force_resolution, self.force_resolution, self.force_resolution]
+            .into_iter()
+            .chain([self.torque_resolution; 3])
+            .map(|r| 0.5 * r);
+        let mut bound = 0.0;
+        for frame in ["ft_front", "ft_rear"] {
+            let mut j = nalgebra::Matrix6xX::zeros(model.nq());
+            model.frame_jacobian(&data, model.frame_id(frame).ok()?, &mut j).ok()?;
+            bound += half.clone().enumerate().map(|(i, r)| j[(i, joint)].abs() * r).sum::<f64>();
+        }
+        Some(bound)
+    }
+
     /// The iT-Shoe's sensors: +-2000 N, +-40 N m, 0.5 N, 0.02 N m; low-noise semiconductor
     /// strain gauges (0.15 N, 0.005 N m RMS before quantization).
     pub const IT_SHOE: Self = Self {

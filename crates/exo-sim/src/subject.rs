@@ -42,7 +42,7 @@ use exo_core::fatigue::{FatigueError, FatigueParams};
 use exo_core::model::LegModel;
 use exo_core::scaling::{ScalingConfig, ScalingError, SubjectBody, scale_robot};
 
-use super::rng::Rng;
+use crate::rng::Rng;
 
 /// Errors building a subject; each names the field and the value.
 #[derive(Debug, thiserror::Error)]

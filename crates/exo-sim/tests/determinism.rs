@@ -1,23 +1,24 @@
-//! One seed, one run: two simulations with the same seed are identical bit for bit (truth and
-//! every reading through the traits); another seed gives another run.
+//! One seed, one run: two simulations with the same seed and the same drive commands are
+//! identical bit for bit (truth and every reading through the traits); another seed gives
+//! another run. (The whole controller on the simulator is compared bit for bit in the
+//! workspace's replay and `exo sim run` tests.)
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
 
-use exo_hal::sim::session::{Session, SessionSettings, constant_fraction};
-use exo_hal::sim::{MotionKind, Preset, Simulator};
-use exo_hal::{LoadCell, OrientationSensor, WrenchSensor};
+use exo_hal::{LoadCell, OrientationSensor, TendonActuator, WrenchSensor};
+use exo_sim::{MotionKind, Preset, Simulator};
 
 /// A fingerprint of every bit of a run's truth and readings.
 fn fingerprint(seed: u64) -> Vec<u64> {
     let mut c = common::config(Preset::S3, MotionKind::PeriodicSquat, seed);
     c.device_worn = true;
-    let mut session = Session::new(Simulator::new(c).unwrap(), SessionSettings::default()).unwrap();
-    let mut d = session.sim().devices();
-    let mut law = constant_fraction(0.15, 5.0, 180.0, 10.0);
+    let mut sim = Simulator::new(c).unwrap();
+    let mut d = sim.devices();
     let mut out = Vec::new();
-    while session.sim().truth().time < 12.0 {
-        let t = *session.step(&mut law).unwrap();
+    while sim.truth().time < 12.0 {
+        d.actuator.set_position(-0.001 - 0.0005 * (2.0 * sim.truth().time).sin()).unwrap();
+        let t = *sim.step().unwrap();
         out.extend([t.activation, t.fatigue, t.emg_uv, t.knee.tau_hat, t.actuator.tension, t.actuator.supply_power].map(f64::to_bits));
         if t.sensors_sampled {
             for imu in &mut d.imus {

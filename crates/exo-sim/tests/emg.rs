@@ -6,10 +6,10 @@
 mod common;
 
 use exo_core::signal::normalize_mvc;
-use exo_hal::sim::record::training_envelope;
-use exo_hal::sim::rng::Rng;
-use exo_hal::sim::sensors::EmgSynth;
-use exo_hal::sim::{MotionKind, Preset, Physiology};
+use exo_sim::record::training_envelope;
+use exo_sim::rng::Rng;
+use exo_sim::sensors::EmgSynth;
+use exo_sim::{MotionKind, Preset, Physiology};
 
 fn mvc_of(p: &Physiology) -> f64 {
     // An MVC trial: 3 s at full activation.

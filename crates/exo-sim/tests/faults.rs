@@ -1,5 +1,7 @@
 //! Each injected fault shows up through the device traits as the right error kind, or as a
-//! reading that the checks of `exo_hal::check` flag as stale or invalid.
+//! reading that the checks of `exo_hal::check` flag as stale or invalid. (How the controller
+//! acts on each is tested through the deployed controller in the workspace's
+//! `tests/controller_faults.rs`.)
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
@@ -7,9 +9,8 @@ mod common;
 use core::time::Duration;
 
 use exo_hal::check::{JumpDetector, StuckDetector};
-use exo_hal::sim::faults::{ActuatorFault, FaultSchedule, ImuSite, SensorFault, SensorId};
-use exo_hal::sim::session::{Session, SessionSettings};
-use exo_hal::sim::{MotionKind, Preset, SimConfig, Simulator};
+use exo_sim::faults::{ActuatorFault, FaultSchedule, ImuSite, SensorFault, SensorId};
+use exo_sim::{MotionKind, Preset, SimConfig, Simulator};
 use exo_hal::{Clock, Error, ErrorKind, FaultFlags, LoadCell, OrientationSensor, TendonActuator, WrenchSensor};
 
 const MAX_AGE: Duration = Duration::from_millis(20);
@@ -201,46 +202,22 @@ fn an_unresponsive_actuator_times_out_and_holds_its_command() {
 fn a_drive_fault_is_reported_and_disables_the_output() {
     let flags = FaultFlags::OVER_TEMPERATURE.union(FaultFlags::DRIVE);
     let s = FaultSchedule::new().actuator(ActuatorFault::Flags(flags), ms(3000), None);
-    let mut c = common::config(Preset::S1, MotionKind::StaticSquat, 3);
-    c.faults = s;
-    c.device_worn = true;
-    let mut session = Session::new(Simulator::new(c).unwrap(), SessionSettings::default()).unwrap();
-    let mut law = exo_hal::sim::session::constant_fraction(0.2, 5.0, 180.0, 10.0);
-    while session.sim().truth().time < 2.99 {
-        session.step(&mut law).unwrap();
-    }
-    assert!(session.sim().truth().actuator.tension > 20.0);
-    let errors_before = session.actuator_errors();
-    while session.sim().truth().time < 3.5 {
-        session.step(&mut law).unwrap();
-    }
-    let mut d = session.sim().devices();
+    let mut sim = faulty(s, true);
+    let mut d = sim.devices();
+    sim.run_until(1.5).unwrap();
+    // Reel in 1 mm: about 80 N on the tendon, held by the drive's current.
+    d.actuator.set_position(-0.001).unwrap();
+    sim.run_until(2.99).unwrap();
+    assert!(sim.truth().actuator.tension > 20.0 && sim.truth().actuator.current.abs() > 0.1, "{:?}", sim.truth().actuator);
+    assert!(d.actuator.state().unwrap().value.faults.is_empty());
+    sim.run_until(3.5).unwrap();
     let state = d.actuator.state().unwrap().value;
     assert!(state.faults.contains(FaultFlags::DRIVE) && state.faults.contains(FaultFlags::OVER_TEMPERATURE));
-    assert_eq!(state.current, 0.0);
-    // The session stopped commanding (counted), the tendon unloads towards slack.
-    assert!(session.actuator_errors() > errors_before + 400);
-}
-
-#[test]
-fn the_session_falls_back_to_the_pretension_on_a_sensor_fault() {
-    let s = FaultSchedule::new().sensor(SensorId::WrenchFront, SensorFault::Disconnected, ms(8000), Some(ms(2000)));
-    let mut c = common::config(Preset::S1, MotionKind::StaticSquat, 3);
-    c.faults = s;
-    c.device_worn = true;
-    let mut session = Session::new(Simulator::new(c).unwrap(), SessionSettings::default()).unwrap();
-    let mut law = exo_hal::sim::session::constant_fraction(0.15, 5.0, 180.0, 10.0);
-    let mut run = |until: f64, session: &mut Session| {
-        while session.sim().truth().time < until {
-            session.step(&mut law).unwrap();
-        }
-    };
-    run(7.9, &mut session);
-    assert!(session.f_ref() > 50.0 && session.sensor_errors() == 0);
-    run(9.0, &mut session);
-    assert_eq!(session.f_ref(), 5.0);
-    assert!(session.sensor_errors() >= 99);
-    assert!(session.sim().truth().actuator.tension < 8.0);
+    // Output disabled: no current, the tendon unloads towards slack whatever is commanded.
+    d.actuator.set_position(-0.002).unwrap();
+    sim.run_until(3.8).unwrap();
+    assert_eq!(d.actuator.state().unwrap().value.current, 0.0);
+    assert!(sim.truth().actuator.tension < 20.0, "{}", sim.truth().actuator.tension);
 }
 
 #[test]

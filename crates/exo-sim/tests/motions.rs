@@ -7,7 +7,7 @@ mod common;
 
 use exo_core::imu::STANDARD_GRAVITY;
 use exo_core::kinematics::KinematicsData;
-use exo_hal::sim::{MotionKind, MotionPlan, Preset, Simulator};
+use exo_sim::{MotionKind, MotionPlan, Preset, Simulator};
 use nalgebra::{UnitQuaternion, Vector3};
 
 const ALL: [MotionKind; 8] = [
@@ -119,10 +119,10 @@ fn training_motions_repeat_ten_times() {
 }
 
 /// Spans of exactly constant posture: (start, length, posture).
-fn holds(motion: MotionKind) -> Vec<(f64, f64, exo_hal::sim::Posture)> {
+fn holds(motion: MotionKind) -> Vec<(f64, f64, exo_sim::Posture)> {
     let mut plan = MotionPlan::new(motion, 2);
     let mut out = Vec::new();
-    let mut current: Option<(f64, exo_hal::sim::Posture)> = None;
+    let mut current: Option<(f64, exo_sim::Posture)> = None;
     let mut k = 0_u32;
     while f64::from(k) * DT_S <= plan.duration() {
         k += 1;

@@ -6,11 +6,11 @@ mod common;
 
 use std::path::PathBuf;
 
-use exo_hal::sim::record::{RecordOptions, record};
-use exo_hal::sim::{MotionKind, Preset, SubjectSpec};
+use exo_sim::record::{RecordOptions, record};
+use exo_sim::{MotionKind, Preset, SubjectSpec};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("exo-hal-test-{name}-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("exo-sim-test-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }

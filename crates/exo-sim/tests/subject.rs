@@ -5,7 +5,7 @@
 
 mod common;
 
-use exo_hal::sim::{ActivationMap, MotionKind, Physiology, Preset, Simulator};
+use exo_sim::{ActivationMap, MotionKind, Physiology, Preset, Simulator};
 
 fn map(p: Preset) -> ActivationMap {
     ActivationMap::new(Physiology::preset(p), p.body().height_m / 1.75)

@@ -7,8 +7,7 @@ mod common;
 use core::time::Duration;
 
 use exo_core::imu::EulerYpr;
-use exo_hal::sim::session::{Session, SessionSettings};
-use exo_hal::sim::{MotionKind, Physiology, Preset, Simulator, SubjectSpec};
+use exo_sim::{MotionKind, Physiology, Preset, Simulator, SubjectSpec};
 use exo_hal::{
     CheckError, Clock, CommandMode, Error, ErrorKind, ErrorType, LoadCell, OrientationSensor, Stamped, TendonActuator,
     WrenchSensor,
@@ -73,7 +72,7 @@ fn provided_actuator_methods_validate_commands() {
     let _ = CommandMode::Disabled;
 }
 
-fn error_of(f: impl FnOnce(&mut exo_hal::sim::SimConfig)) -> String {
+fn error_of(f: impl FnOnce(&mut exo_sim::SimConfig)) -> String {
     let mut c = common::config(Preset::S1, MotionKind::Stand, 0);
     f(&mut c);
     Simulator::new(c).unwrap_err().to_string()
@@ -111,12 +110,6 @@ fn bad_settings_are_named() {
     assert_eq!(error_of(|c| c.template_urdf = "<robot".into()).split(':').next(), Some("template URDF"));
     let e = error_of(|c| c.template_urdf = c.template_urdf.replace("knee_device", "kd"));
     assert!(e.contains("link 'knee_device'"), "{e}");
-    let sim = common::sim(Preset::S1, MotionKind::Stand, 0);
-    let settings = SessionSettings { control_divisor: 0, ..SessionSettings::default() };
-    assert_eq!(
-        Session::new(sim, settings).unwrap_err().to_string(),
-        "session setting control_divisor must be in 1..=1000 steps, got 0"
-    );
 }
 
 #[test]
@@ -124,7 +117,7 @@ fn custom_subjects_of_any_size() {
     for (h, m, seed) in [(1.55, 52.0, 1), (2.02, 115.0, 2)] {
         let spec = SubjectSpec::custom("custom-1", exo_core::scaling::SubjectBody::new(h, m), seed);
         spec.physiology.validate().unwrap();
-        let mut c = exo_hal::sim::SimConfig::new(spec, common::template(), MotionKind::M1StandToSquat);
+        let mut c = exo_sim::SimConfig::new(spec, common::template(), MotionKind::M1StandToSquat);
         c.seed = seed;
         let mut sim = Simulator::new(c).unwrap();
         sim.run_until(10.0).unwrap();
@@ -132,5 +125,5 @@ fn custom_subjects_of_any_size() {
     }
     assert_ne!(Physiology::from_seed(&Preset::S1.body(), 1), Physiology::from_seed(&Preset::S1.body(), 2));
     let _ = EulerYpr::default();
-    let _: Option<<exo_hal::sim::SimImu as ErrorType>::Error> = None;
+    let _: Option<<exo_sim::SimImu as ErrorType>::Error> = None;
 }

@@ -1,7 +1,7 @@
-//! Shared fixtures of the exo-hal integration tests.
+//! Shared fixtures of the exo-sim integration tests.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
-use exo_hal::sim::{MotionKind, Preset, SimConfig, Simulator, SubjectSpec};
+use exo_sim::{MotionKind, Preset, SimConfig, Simulator, SubjectSpec};
 
 /// The template leg of the repository.
 pub fn template() -> String {

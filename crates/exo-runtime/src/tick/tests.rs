@@ -1,0 +1,333 @@
+//! The control tick on its own: sensor frames built by hand ([`FrameBuilder`]) through
+//! [`ControlTick::run_once`], with the template leg, the bundled GPR model and the bundled
+//! configuration's settings. The oracles are the laws' definitions, the supervisor's rules and
+//! the frames themselves (what goes in must be in the record).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::float_cmp)]
+
+use core::time::Duration;
+
+use exo_core::imu::{EulerYpr, ImuLayout};
+use exo_core::kinematics::KinematicsData;
+use exo_core::model::LegModel;
+use exo_hal::{ActuatorState, ErrorKind};
+use exo_record::{FaultBit, Law, LawCode, SupervisorCode, fault};
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::*;
+use crate::checks::Reading;
+use crate::config::Config;
+
+/// Sensor frames of a wearer of the template leg: IMU readings from the leg's forward
+/// kinematics at joint positions `q` (sensors mounted square on their links, the thigh upright
+/// facing north), shoe wrenches, load cell and drive state, all stamped at `now`.
+#[derive(Debug, Clone)]
+struct FrameBuilder {
+    model: LegModel,
+    now: Duration,
+    q: [f64; 5],
+    front: [f64; 6],
+    rear: [f64; 6],
+    load_cell: f64,
+    errors: [Option<ErrorKind>; 8],
+    stale: [bool; 8],
+    /// 0, 1 or 2 by tick: the sensors' least significant bits move from tick to tick, as real
+    /// ones do (a reading repeated for many ticks is a frozen sensor).
+    dither: f64,
+}
+
+impl FrameBuilder {
+    /// Standing still on both halves of the shoe, the cable at 5 N, at t = 0.
+    fn standing() -> Self {
+        let model = LegModel::from_urdf_str(exo_sim::TEMPLATE_URDF).unwrap();
+        Self {
+            model,
+            now: Duration::ZERO,
+            q: [0.0; 5],
+            front: [0.0, 0.0, -180.0, 0.0, 0.0, 0.0],
+            rear: [0.0, 0.0, -180.0, 0.0, 0.0, 0.0],
+            load_cell: 5.0,
+            errors: [None; 8],
+            stale: [false; 8],
+            dither: 0.0,
+        }
+    }
+
+    /// The frame of control tick `k` (every reading fresh unless made stale).
+    fn tick(mut self, k: u64) -> Self {
+        self.now = Duration::from_millis(10 * k + 1);
+        self.dither = (k % 3) as f64;
+        self
+    }
+
+    /// The knee flexed by `deg` (the template's knee axis is -y: flexion is negative q).
+    fn knee_flexed(mut self, deg: f64) -> Self {
+        self.q[0] = -deg.to_radians();
+        self
+    }
+
+    /// The ground pushing up on the front and rear of the shoe with `front` and `rear` N (the
+    /// sensors' z axes point down, into the ground).
+    fn ground(mut self, front: f64, rear: f64) -> Self {
+        self.front[2] = -front;
+        self.rear[2] = -rear;
+        self
+    }
+
+    /// Reading `index` ([`sensor`] order) fails with `kind`.
+    fn failing(mut self, index: usize, kind: ErrorKind) -> Self {
+        self.errors[index] = Some(kind);
+        self
+    }
+
+    /// Reading `index` is 100 ms old.
+    fn stale(mut self, index: usize) -> Self {
+        self.stale[index] = true;
+        self
+    }
+
+    fn imus(&self) -> [EulerYpr; 4] {
+        let mut data = KinematicsData::new(&self.model);
+        self.model.forward_kinematics(&mut data, &self.q).unwrap();
+        // The whole leg turns by a hundredth of a degree: the heading moves, q does not.
+        let heading = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1e-4 * self.dither);
+        let base = heading * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), core::f64::consts::PI);
+        let mut out = [EulerYpr::default(); 4];
+        for (r, mount) in out.iter_mut().zip(ImuLayout::exo_muscle().mounts) {
+            let link = self.model.frame_placement(&data, self.model.frame_id(&mount.link).unwrap()).rotation;
+            *r = EulerYpr::from_rotation(&(base * link));
+        }
+        out
+    }
+
+    fn build(&self) -> SensorFrame {
+        let imus = self.imus();
+        let (mut front, mut rear) = (self.front, self.rear);
+        front[2] += 0.5 * self.dither;
+        rear[2] -= 0.5 * self.dither;
+        SensorFrame {
+            now: self.now,
+            imus: core::array::from_fn(|k| self.reading(imus[k], sensor::IMU0 + k)),
+            wrench_front: self.reading(front, sensor::WRENCH_FRONT),
+            wrench_rear: self.reading(rear, sensor::WRENCH_REAR),
+            load_cell: self.reading(self.load_cell + 0.1 * self.dither, sensor::LOAD_CELL),
+            actuator: self.reading(ActuatorState::default(), sensor::ACTUATOR),
+        }
+    }
+
+    /// Reading `index` of the frame: `value`, fresh or 100 ms old, or its device's error.
+    fn reading<T>(&self, value: T, index: usize) -> Reading<T> {
+        let timestamp = if self.stale[index] { self.now.saturating_sub(Duration::from_millis(100)) } else { self.now };
+        Reading { value, timestamp, error: self.errors[index] }
+    }
+}
+
+/// The bundled configuration's settings with `law`. The hand-built frames are no training
+/// motion, so the GPR's training box is widened to take them (its own fault is tested below
+/// with the configured box).
+fn settings(law: Law) -> TickSettings {
+    let mut s = Config::bundled_default().unwrap().tick_settings().unwrap();
+    s.law = law;
+    s.gpr_policy.box_margin = 10.0;
+    s
+}
+
+fn tick_of(settings: &TickSettings) -> ControlTick {
+    let model = LegModel::from_urdf_str(exo_sim::TEMPLATE_URDF).unwrap();
+    let gpr = AnyModel::from_json_bytes(crate::config::DEFAULT_GPR_MODEL.as_bytes()).unwrap();
+    ControlTick::new(settings, model, gpr).unwrap()
+}
+
+fn tick_with(law: Law) -> ControlTick {
+    tick_of(&settings(law))
+}
+
+/// Runs the start-up calibration on standing frames; returns the next tick number.
+fn calibrate(tick: &mut ControlTick) -> u64 {
+    let stand = FrameBuilder::standing();
+    let ticks = CalibrationSettings::default().ticks();
+    for k in 0..=u64::from(ticks) {
+        let out = tick.run_once(&stand.clone().tick(k).build(), 0, Request::None);
+        // The cable holds its pretension while the wearer stands for the calibration.
+        if k < u64::from(ticks) {
+            assert_eq!(out.force_ref, 5.0, "tick {k}");
+        }
+    }
+    let r = tick.record();
+    assert_eq!(
+        tick.supervisor().state(),
+        SupervisorCode::Assisting,
+        "faults {:?} from {:?}",
+        fault::names(r.faults).collect::<Vec<_>>(),
+        tick.fault_culprit()
+    );
+    u64::from(ticks) + 1
+}
+
+/// A held squat frame: knee at 60 deg, 650 N on the shoe, mostly on the front.
+fn squat() -> FrameBuilder {
+    FrameBuilder::standing().knee_flexed(60.0).ground(450.0, 200.0)
+}
+
+/// From standing into [`squat`] at 10 deg and at most 45 N per sensor per tick (a jump of the
+/// IMUs by more than 30 deg, or of a wrench by 300 N, in one tick is a broken sensor); returns
+/// the next tick number.
+fn squat_down(tick: &mut ControlTick, mut k: u64) -> u64 {
+    for step in 1..=6 {
+        let s = f64::from(step) / 6.0;
+        let frame = FrameBuilder::standing().knee_flexed(60.0 * s).ground(180.0 + 270.0 * s, 180.0 + 20.0 * s);
+        tick.run_once(&frame.tick(k).build(), 0, Request::None);
+        assert_eq!(tick.record().faults, 0, "{:?}", fault::names(tick.record().faults).collect::<Vec<_>>());
+        k += 1;
+    }
+    k
+}
+
+#[test]
+fn calibrates_on_the_stance_then_assists() {
+    let mut tick = tick_with(Law::None);
+    let stand = FrameBuilder::standing();
+    tick.run_once(&stand.clone().tick(0).build(), 0, Request::None);
+    assert_eq!(tick.record().supervisor, SupervisorCode::Calibrating as u8);
+    let next = calibrate(&mut tick);
+    tick.run_once(&stand.clone().tick(next).build(), 0, Request::None);
+    let r = tick.record();
+    assert_eq!(r.faults, 0, "{:?}", fault::names(r.faults).collect::<Vec<_>>());
+    // The calibration pose reads as q = 0 and gravity straight down the thigh.
+    assert!(r.q[..5].iter().all(|q| q.abs() < 1e-9), "{:?}", &r.q[..5]);
+    assert!((r.gravity_base[2] + 9.80665).abs() < 1e-6, "{:?}", r.gravity_base);
+    assert_eq!(r.law, LawCode::None as u8);
+    assert_eq!(r.force_ref, 5.0, "no assistance: pretension");
+}
+
+#[test]
+fn the_record_holds_what_came_in() {
+    let mut tick = tick_with(Law::Mfac);
+    let next = calibrate(&mut tick);
+    let next = squat_down(&mut tick, next);
+    let b = squat().tick(next);
+    let frame = b.build();
+    tick.run_once(&frame, fault::OVERRUN, Request::None);
+    let r = *tick.record();
+    assert_eq!((r.tick, r.time_ns), (next, 10_000_000 * next + 1_000_000));
+    for (k, imu) in frame.imus.iter().enumerate() {
+        assert_eq!(r.imu_euler_deg[3 * k..3 * k + 3], [imu.value.yaw_deg, imu.value.pitch_deg, imu.value.roll_deg]);
+        assert_eq!(r.sensor_time_ns[sensor::IMU0 + k], frame.now.as_nanos() as u64);
+    }
+    assert_eq!((r.wrench_front, r.wrench_rear, r.force_measured), (frame.wrench_front.value, frame.wrench_rear.value, frame.load_cell.value));
+    assert_eq!(r.force_loop_faults, fault::OVERRUN);
+    assert!((r.knee_flexion - 60f64.to_radians()).abs() < 1e-9, "{}", r.knee_flexion.to_degrees());
+    assert!(r.tau_kf > 50.0, "a loaded squat needs an extension moment: {}", r.tau_kf);
+    assert!((r.tau_hat - (r.tau_kf - r.tau_d)).abs() < 1e-12);
+}
+
+#[test]
+fn the_constant_law_compensates_its_fraction_within_the_rate_limit() {
+    let mut tick = tick_with(Law::Constant { fraction: 0.15 });
+    let k = calibrate(&mut tick);
+    let k = squat_down(&mut tick, k);
+    let mut previous = tick.record().force_ref;
+    for k in k..k + 40 {
+        tick.run_once(&squat().tick(k).build(), 0, Request::None);
+        let r = *tick.record();
+        assert_eq!(r.faults, 0, "{:?}", fault::names(r.faults).collect::<Vec<_>>());
+        let target = (0.15 * r.tau_kf / (r.tau_d / r.force_measured)).clamp(5.0, 180.0);
+        let expected = target.clamp(previous - 10.0, previous + 10.0);
+        assert!((r.force_ref - expected).abs() < 1e-9, "tick {k}: {} vs {expected}", r.force_ref);
+        previous = r.force_ref;
+    }
+    assert!(previous > 5.0 + 10.0, "the force rose to the target: {previous}");
+}
+
+#[test]
+fn each_bad_reading_faults_on_the_tick_that_sees_it() {
+    let cases = [
+        (FrameBuilder::stale(squat(), sensor::IMU0 + 1), FaultBit::StaleSensor),
+        (squat().failing(sensor::WRENCH_REAR, ErrorKind::Timeout), FaultBit::SensorLost),
+        (squat().failing(sensor::LOAD_CELL, ErrorKind::Protocol), FaultBit::ImplausibleSensor),
+        (squat().failing(sensor::ACTUATOR, ErrorKind::Disconnected), FaultBit::Actuator),
+    ];
+    for (bad, bit) in cases {
+        let mut tick = tick_with(Law::Constant { fraction: 0.15 });
+        let k = calibrate(&mut tick);
+        let mut k = squat_down(&mut tick, k);
+        for _ in 0..20 {
+            tick.run_once(&squat().tick(k).build(), 0, Request::None);
+            k += 1;
+        }
+        let before = tick.record().force_ref;
+        let out = tick.run_once(&bad.clone().tick(k).build(), 0, Request::None);
+        let r = *tick.record();
+        assert_eq!(r.supervisor, SupervisorCode::Fault as u8, "{bit}");
+        assert_ne!(r.faults & bit.mask(), 0, "{bit}: {:?}", fault::names(r.faults).collect::<Vec<_>>());
+        // The ramp to pretension starts at once, at the rate limit.
+        assert!(out.force_ref <= before && before - out.force_ref <= 10.0 + 1e-9, "{bit}: {before} -> {}", out.force_ref);
+        // A reset is refused while the fault is present.
+        assert!(tick.check_reset().is_err(), "{bit}");
+    }
+}
+
+#[test]
+fn a_knee_outside_the_training_data_faults() {
+    let configured = Config::bundled_default().unwrap().tick_settings().unwrap();
+    let mut tick = tick_of(&TickSettings { law: Law::Mfac, ..configured });
+    let k = calibrate(&mut tick);
+    let mut k = squat_down(&mut tick, k);
+    // Loading the squat with three times the body's weight: a knee moment beyond the model's
+    // training motions (at most 138 N m, plus 10 % of the box's width), 150 N a tick.
+    let mut front = 450.0;
+    while tick.record().faults == 0 && front < 1950.0 {
+        front += 150.0;
+        tick.run_once(&FrameBuilder::standing().knee_flexed(60.0).ground(front, 200.0).tick(k).build(), 0, Request::None);
+        k += 1;
+    }
+    assert!(tick.record().tau_hat > 152.0, "{}", tick.record().tau_hat);
+    let r = tick.record();
+    assert_eq!(r.supervisor, SupervisorCode::Fault as u8);
+    assert_eq!(r.faults, fault::OUTSIDE_TRAINING_DATA, "{:?}", fault::names(r.faults).collect::<Vec<_>>());
+}
+
+#[test]
+fn a_nan_reading_never_reaches_the_force_reference() {
+    let mut tick = tick_with(Law::Mfac);
+    let k = calibrate(&mut tick);
+    let k = squat_down(&mut tick, k);
+    let mut b = squat();
+    b.front[0] = f64::NAN;
+    for k in k..k + 50 {
+        let out = tick.run_once(&b.clone().tick(k).build(), 0, Request::None);
+        assert!(out.force_ref.is_finite() && (5.0..=180.0).contains(&out.force_ref), "{}", out.force_ref);
+    }
+    assert_ne!(tick.record().faults & fault::IMPLAUSIBLE_SENSOR, 0);
+    assert_eq!(tick.record().supervisor, SupervisorCode::Fault as u8);
+}
+
+#[test]
+fn settings_changes_are_refused_with_the_real_range() {
+    let mut s = settings(Law::Mfac);
+    s.w_r_range = (0.2, 0.9);
+    let mut tick = tick_of(&s);
+    let w = tick.w_r();
+    let e = tick.set_w_r(0.95).unwrap_err();
+    assert_eq!(e, SettingRefused::OutOfRange { name: "w_r", value: 0.95, lower: 0.2, upper: 0.9 });
+    assert_eq!(e.to_string(), "w_r = 0.95 is outside [0.2, 0.9]");
+    assert_eq!(tick.w_r(), w);
+    assert!(matches!(tick.set_w_r(f64::NAN), Err(SettingRefused::OutOfRange { .. })));
+    tick.set_w_r(0.5).unwrap();
+    assert_eq!(tick.w_r(), 0.5);
+    let e = tick.set_law(Law::Constant { fraction: 1.5 }).unwrap_err();
+    assert_eq!(e.to_string(), "constant fraction = 1.5 is outside [0, 1]");
+    assert_eq!(tick.law(), Law::Mfac);
+    tick.set_law(Law::Constant { fraction: 0.3 }).unwrap();
+    assert_eq!((tick.law(), tick.constant_fraction()), (Law::Constant { fraction: 0.3 }, 0.3));
+}
+
+#[test]
+fn a_model_the_tick_cannot_feed_is_refused_by_what_is_wrong() {
+    let model = LegModel::from_urdf_str(exo_sim::TEMPLATE_URDF).unwrap();
+    let gpr = AnyModel::from_json_bytes(crate::config::DEFAULT_GPR_MODEL.as_bytes()).unwrap();
+    let mut s = settings(Law::Mfac);
+    s.limits = ForceLimits::new(5.0, 180.0, 10.0).unwrap();
+    s.mfac.horizon = 0;
+    assert!(matches!(ControlTick::new(&s, model, gpr), Err(TickError::LawSettings(_))));
+}
+
