@@ -53,7 +53,7 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     match main_with(&args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("exo-controller: error: {e}");
             ExitCode::from(2)
@@ -61,7 +61,9 @@ fn main() -> ExitCode {
     }
 }
 
-fn main_with(args: &Args) -> Result<(), String> {
+/// The exit code: 0 a session that completed (or a check / replay that passed), 3 a session
+/// that ended in fault, 4 one ended by an emergency stop; errors are 2.
+fn main_with(args: &Args) -> Result<u8, String> {
     let DeviceConfig { config, text, embedded_model: embedded } =
         device_config::read(args.config.as_deref(), |path, e| format!("{}: {e}", path.display()))?;
     if let Some(d) = args.duration
@@ -81,8 +83,12 @@ fn main_with(args: &Args) -> Result<(), String> {
         let gpr = exo_runtime::load_gpr(&config, embedded).map_err(|e| e.to_string())?;
         exo_runtime::leg_model(&config).map_err(|e| e.to_string())?;
         exo_runtime::SimController::new(&config, gpr).map_err(|e| e.to_string())?;
+        if config.logging.enabled && !args.no_log {
+            let log = args.log.clone().unwrap_or_else(|| PathBuf::from(&config.logging.path));
+            exo_runtime::check_log_path(&log)?;
+        }
         println!("config OK: device {} ({} backend), law {}", config.device.name, config.device.backend.name(), config.law().code().name());
-        return Ok(());
+        return Ok(0);
     }
     if let Some(path) = &args.replay {
         let report = exo_runtime::replay_file(&config, path, embedded).map_err(|e| e.to_string())?;
@@ -97,7 +103,7 @@ fn main_with(args: &Args) -> Result<(), String> {
             report.last_fatigue.0,
             report.last_fatigue.1
         );
-        return if report.differing == 0 { Ok(()) } else { Err("the replay differs from the recording".into()) };
+        return if report.differing == 0 { Ok(0) } else { Err("the replay differs from the recording".into()) };
     }
     // Before the models load, so a SIGINT/SIGTERM during start-up is an emergency stop too.
     exo_runtime::install_signal_handlers()?;
@@ -112,5 +118,5 @@ fn main_with(args: &Args) -> Result<(), String> {
     };
     let summary = run(&config, &options).map_err(|e| e.to_string())?;
     print!("{summary}");
-    Ok(())
+    Ok(summary.end().exit_code())
 }

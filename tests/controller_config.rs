@@ -109,3 +109,41 @@ fn limits_that_contradict_each_other_are_refused_by_name() {
     let e = error(&config_text(&[("path = \"exo-session.mcap\"", "path = \"exo-session.mcap\"\nflush_period_s = 30.0")], ""));
     assert_eq!(e, "config: logging.flush_period_s = 30 is outside [0.01, 5]");
 }
+
+#[test]
+fn a_config_path_of_dev_zero_or_a_fifo_is_refused_before_reading() {
+    // /dev/zero would read until memory runs out, a FIFO would block start-up.
+    let e = Config::load("/dev/zero").unwrap_err().to_string();
+    assert_eq!(e, "config /dev/zero: not a regular file (a character device)");
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("config.fifo");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let e = Config::load(&fifo).unwrap_err().to_string();
+    assert!(e.ends_with("not a regular file (a FIFO)"), "{e}");
+    let e = Config::load(dir.path()).unwrap_err().to_string();
+    assert!(e.ends_with("not a regular file (a directory)"), "{e}");
+    // A file above the cap, even if it were TOML.
+    let big = dir.path().join("big.toml");
+    std::fs::write(&big, vec![b'#'; exo_runtime::MAX_CONFIG_BYTES as usize + 1]).unwrap();
+    let e = Config::load(&big).unwrap_err().to_string();
+    assert!(e.ends_with("1048577 bytes, more than the 1048576 a configuration may have"), "{e}");
+    // The binary says the same and exits non-zero, without hanging.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_exo-controller")).arg("--config").arg(&fifo).arg("--check-config").output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a regular file (a FIFO)"));
+}
+
+#[test]
+fn a_log_path_that_is_a_directory_fails_check_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_exo-controller");
+    let check = |log: &std::path::Path| std::process::Command::new(bin).arg("--check-config").arg("--log").arg(log).output().unwrap();
+    let out = check(dir.path());
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is a directory"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = check(&dir.path().join("missing/session.mcap"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("does not exist"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = check(&dir.path().join("session.mcap"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}

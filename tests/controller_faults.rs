@@ -8,7 +8,8 @@
 mod controller_support;
 
 use controller_support::{Tick, config_text, controller, run_until, t};
-use exo_ipc::{Command, Reply};
+use exo_ipc::{Command, RefusalReason, Reply};
+use exo_runtime::Request;
 use exo_record::{SupervisorCode, fault};
 
 const START: f64 = 3.0;
@@ -79,8 +80,12 @@ fn actuator_faults_end_in_the_safe_state() {
 
 #[test]
 fn a_fault_needs_an_explicit_reset_once_it_is_gone() {
-    // A 50 ms NaN burst: latched after it ends; the reset restarts calibration.
-    let text = config_text(&[], &format!("[[sim.faults]]\ntarget = \"load_cell\"\nkind = \"nan\"\nstart_s = {START}\nduration_s = 0.05\n"));
+    // A 50 ms NaN burst while the wearer stands: latched after it ends; the reset restarts
+    // calibration (a reset recalibrates, so the wearer stands: see the posture test below).
+    let text = config_text(
+        &[("motion = \"static_squat\"", "motion = \"stand\"")],
+        &format!("[[sim.faults]]\ntarget = \"load_cell\"\nkind = \"nan\"\nstart_s = {START}\nduration_s = 0.05\n"),
+    );
     let mut ctl = controller(&text);
     run_until(&mut ctl, START + 0.02);
     assert_eq!(ctl.state(), SupervisorCode::Fault);
@@ -142,8 +147,10 @@ fn sigint_stops_the_binary_with_an_emergency_stop() {
     assert!(status.success());
     let out = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    // An e-stopped session says so in its exit code.
+    assert_eq!(out.status.code(), Some(4), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("supervisor: stopped (faults 0x20)"), "{stdout}");
+    assert!(stdout.contains("session: emergency stop (exit code 4)"), "{stdout}");
     assert!(log.exists());
 }
 
@@ -178,24 +185,109 @@ fn the_force_loop_ramps_down_and_stops_the_motor_when_the_control_tick_falls_sil
 }
 
 #[test]
-fn a_reset_is_taken_after_an_emergency_stop_at_high_force() {
-    // The cable goes slack by over 100 N within a tick or two: no sign of a broken load cell,
-    // so nothing keeps refusing the reset.
+fn reset_recalibrates_only_when_the_wearer_stands_and_an_emergency_stop_is_latched() {
+    // A reset zeroes the IMUs on the wearer's posture. Found on main: `exo cmd reset` at 90 deg
+    // of knee flexion zeroed them on the squat (estimated flexion 0 deg, tau_kf -22 N m instead
+    // of +73 N m), and an e-stop followed 20 ms later by a reset assisted again 0.9 s later.
     let mut ctl = controller(&config_text(&[], ""));
     let before = run_until(&mut ctl, 60.0);
     assert!(before.last().unwrap().r.force_measured > 100.0, "high tension: {}", before.last().unwrap().r.force_measured);
     assert_eq!(ctl.apply_command(Command::EmergencyStop), Reply::Accepted);
     let stopped = run_until(&mut ctl, 61.0);
     assert!(stopped.iter().all(|k| !k.motor) && ctl.sim().truth().actuator.tension < 5.0);
-    assert_eq!(ctl.apply_command(Command::Reset), Reply::Accepted);
-    let after = run_until(&mut ctl, 62.5);
+    // Squatting: refused, with the knee angle and its bound.
+    let Reply::Refused(r) = ctl.apply_command(Command::Reset) else { panic!("a reset on the squat was accepted") };
+    assert_eq!(r.reason, RefusalReason::NotStandingStill);
+    assert!(r.value > 45.0 && r.upper == 15.0, "{r}");
+    assert!(r.to_string().starts_with("the wearer must stand still and upright"), "{r}");
+    // A local reset on the squat is dropped too.
+    ctl.request(Request::Reset);
+    assert!(run_until(&mut ctl, 61.5).iter().all(|k| k.r.supervisor == SupervisorCode::Stopped as u8));
+    // Standing up, still e-stopped: over IPC the stop stays latched (the default policy) ...
+    ctl.sim_mut().request_stop();
+    run_until(&mut ctl, 66.0);
+    assert!(ctl.sim().truth().posture.knee_flexion.abs() < 0.1, "standing: {}", ctl.sim().truth().posture.knee_flexion);
+    let Reply::Refused(r) = ctl.apply_command(Command::Reset) else { panic!("an IPC reset ended a latched e-stop") };
+    assert_eq!(r.reason, RefusalReason::EmergencyStopLatched, "{r}: {r:?}");
+    // ... and a reset at the device recalibrates on the upright stance.
+    ctl.request(Request::Reset);
+    let after = run_until(&mut ctl, 68.0);
     assert_eq!(after[0].r.supervisor, SupervisorCode::Calibrating as u8);
-    let calibrating: Vec<&Tick> = after.iter().take_while(|k| k.r.supervisor == SupervisorCode::Calibrating as u8).collect();
-    assert!(calibrating.len() >= 80 && calibrating.iter().all(|k| k.r.faults == 0), "a clean calibration");
-    // The simulated subject is still squatting, so the IMUs were zeroed on the squat: the knee
-    // then reads ~0 deg under 70+ N m, outside the GPR's training data, which faults at once
-    // (the calibration itself does not check that the user stands: see the closing note).
-    let first = after[calibrating.len()..].iter().find(|k| k.r.faults != 0).expect("the squat pose is caught").r;
-    assert!(t(&first) - t(&after[calibrating.len()].r) < 0.2, "soon after the calibration");
-    assert_eq!((first.supervisor, first.faults), (SupervisorCode::Fault as u8, fault::OUTSIDE_TRAINING_DATA));
+    let calibrating = after.iter().take_while(|k| k.r.supervisor == SupervisorCode::Calibrating as u8).count();
+    assert!(calibrating >= 80 && after[..calibrating].iter().all(|k| k.r.faults == 0), "a clean calibration");
+    let assisting = &after[calibrating..];
+    assert!(!assisting.is_empty() && assisting.iter().all(|k| k.r.supervisor == SupervisorCode::Assisting as u8 && k.r.faults == 0));
+    assert!(assisting.iter().all(|k| k.r.knee_flexion.abs() < 0.1), "the IMUs were zeroed upright");
+}
+
+#[test]
+fn an_ipc_reset_ends_an_emergency_stop_when_the_policy_allows_it() {
+    let mut ctl = controller(&config_text(&[("motion = \"static_squat\"", "motion = \"stand\"")], "[ipc]\nreset_after_estop = true\n"));
+    run_until(&mut ctl, 3.0);
+    assert_eq!(ctl.apply_command(Command::EmergencyStop), Reply::Accepted);
+    run_until(&mut ctl, 4.0);
+    assert_eq!(ctl.state(), SupervisorCode::Stopped);
+    assert_eq!(ctl.apply_command(Command::Reset), Reply::Accepted);
+    let after = run_until(&mut ctl, 4.1);
+    assert_eq!(after[0].r.supervisor, SupervisorCode::Calibrating as u8);
+}
+
+#[test]
+fn faulted_and_e_stopped_runs_do_not_exit_0() {
+    // A drive fault 3 s in: the device makes itself safe and the session ends in fault; the
+    // binary's exit code says so (3), as an emergency stop's does (4, the SIGINT test above).
+    let dir = tempfile::tempdir().unwrap();
+    let model = controller_support::repo().join("models/s1-default.gpr.json");
+    let text = controller_support::config_text(
+        &[
+            ("duration_s = 300.0", "duration_s = 6.0"),
+            ("gpr_model = \"../models/s1-default.gpr.json\"", &format!("gpr_model = {:?}", controller_support::path_str(&model))),
+        ],
+        "[[sim.faults]]\ntarget = \"actuator\"\nkind = \"over_temperature\"\nstart_s = 3.0\n",
+    );
+    let config = dir.path().join("faulty.toml");
+    std::fs::write(&config, text).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_exo-controller")).arg("--config").arg(&config).arg("--no-log").output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(3), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("session: faulted (exit code 3)"), "{stdout}");
+}
+
+#[test]
+fn a_dead_logger_faults_the_run_unless_told_to_continue() {
+    // Found on main: with the disk full the log's writer thread died 4 s into a session; the
+    // controller went on actuating 17 s with no log and no event, then exited 2 without its
+    // summary. A file-size limit (bash's `ulimit -f`, in KiB) fails the log's writes the same way.
+    let dir = tempfile::tempdir().unwrap();
+    let model = controller_support::repo().join("models/s1-default.gpr.json");
+    for (policy, code, said) in [("fault", 3, "faulting the session"), ("continue", 0, "ASSISTING ON WITHOUT A LOG")] {
+        let text = controller_support::config_text(
+            &[
+                ("duration_s = 300.0", "duration_s = 20.0"),
+                ("gpr_model = \"../models/s1-default.gpr.json\"", &format!("gpr_model = {:?}", controller_support::path_str(&model))),
+                ("path = \"exo-session.mcap\"", &format!("path = \"exo-session.mcap\"\non_log_failure = {policy:?}")),
+            ],
+            "",
+        );
+        let config = dir.path().join(format!("{policy}.toml"));
+        std::fs::write(&config, text).unwrap();
+        let log = dir.path().join(format!("{policy}.mcap"));
+        let out = std::process::Command::new("bash")
+            .args(["-c", "ulimit -f 200; exec \"$0\" --config \"$1\" --log \"$2\""])
+            .arg(env!("CARGO_BIN_EXE_exo-controller"))
+            .arg(&config)
+            .arg(&log)
+            .output()
+            .unwrap();
+        let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert_eq!(out.status.code(), Some(code), "{policy}: {stdout}\n{stderr}");
+        assert!(stderr.contains("the session log stopped being written at") && stderr.contains(said), "{policy}: {stderr}");
+        assert!(stdout.contains("warning: the session log stopped being written"), "{policy}: {stdout}");
+        if policy == "fault" {
+            assert!(stdout.contains("supervisor: fault (faults 0x100)"), "{stdout}");
+            assert!(stdout.contains("session: faulted (exit code 3)"), "{stdout}");
+        } else {
+            assert!(stdout.contains("session: completed (exit code 0)"), "{stdout}");
+        }
+    }
 }

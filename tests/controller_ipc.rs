@@ -108,7 +108,7 @@ fn a_monitor_receives_the_controllers_state_and_commands_change_w_r_or_are_refus
     let child = running.0.take().unwrap();
     let output = child.wait_with_output().unwrap();
     let summary = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "{summary}{}", String::from_utf8_lossy(&output.stderr));
+    assert_eq!(output.status.code(), Some(4), "{summary}{}", String::from_utf8_lossy(&output.stderr));
     assert!(summary.contains("(real-time pace)") && summary.contains("supervisor: stopped"), "{summary}");
 
     let ticks: Vec<_> = TickReader::open(&log).unwrap().map(Result::unwrap).collect();
@@ -120,4 +120,10 @@ fn a_monitor_receives_the_controllers_state_and_commands_change_w_r_or_are_refus
         assert!((w[1].force_ref - w[0].force_ref).abs() <= 10.0 + 1e-9, "rate limit at tick {}", w[1].tick);
         assert!((5.0..=180.0).contains(&w[1].force_ref));
     }
+    // Every command the controller handled left its trail in the log's events.
+    let csv = log.with_extension("csv.d");
+    let out = exo(&["log", "export-csv", &log.display().to_string(), "--channel", "events", "-o", &csv.display().to_string()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let events: String = std::fs::read_dir(&csv).unwrap().map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap()).collect();
+    assert!(events.contains("ipc set-wr 0.6: accepted") && events.contains("ipc estop: accepted"), "{events}");
 }

@@ -48,11 +48,12 @@ fn replaying_with_another_law_changes_the_outputs() {
     assert!(differ > 100, "{differ} ticks with another force");
 }
 
-/// Runs `exo-controller` with `args`; fails the test with its output if it fails.
+/// Runs `exo-controller` with `args`; fails the test with its output unless the session ran
+/// (exit code 0, or 3 for a session that ended in fault, as those with scheduled faults do).
 fn exo_controller(args: &[&std::ffi::OsStr]) -> Output {
     let out = Command::new(env!("CARGO_BIN_EXE_exo-controller")).args(args).output().unwrap();
     assert!(
-        out.status.success(),
+        matches!(out.status.code(), Some(0 | 3)),
         "exo-controller {args:?}:\n{}{}",
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)

@@ -83,7 +83,7 @@ pub fn run(command: &LogCommand) -> Result<(), String> {
             .map_err(|e| e.to_string())?;
             println!(
                 "wrote {}: {} ticks, {} events, {} messages, {} chunks, {} dropped",
-                out.display(),
+                summary.path.display(),
                 summary.ticks_written,
                 summary.events_written,
                 summary.messages,

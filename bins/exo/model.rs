@@ -70,7 +70,7 @@ fn info(urdf: &Path) -> Result<(), String> {
 
 fn scale(template: Option<&Path>, height: f64, mass: f64, output: &Path) -> Result<(), String> {
     let text = match template {
-        Some(path) => std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?,
+        Some(path) => exo_core::model::read_urdf_file(path).map_err(|e| e.to_string())?,
         None => TEMPLATE_URDF.to_owned(),
     };
     let scaled = scale_urdf(&text, &SubjectBody::new(height, mass)).map_err(|e| e.to_string())?;

@@ -284,7 +284,9 @@ def test_a_controller_log_with_nan_readings_keeps_them_exactly(exo_controller_bi
         text=True,
         timeout=300,
     )
-    assert run.returncode == 0, run.stderr
+    # The NaN burst faults the session, and the exit code says so (3: ended in fault).
+    assert run.returncode == 3, run.stdout + run.stderr
+    assert "session: faulted (exit code 3)" in run.stdout
 
     _, summary, _, by_topic = read_log(log)
     assert set(TICK_CHANNELS) <= set(by_topic)

@@ -12,8 +12,16 @@
 //! - inertial origins honour `rpy`, so inertia tensors are rotated into the joint frame.
 //!
 //! The kinematics and dynamics on this model ([`crate::kinematics`]) never allocate.
+//!
+//! Input is bounded before it reaches the XML parser: a file must be a regular file of at most
+//! [`MAX_URDF_BYTES`], and text is scanned once for its element nesting depth, which may not
+//! exceed [`MAX_XML_DEPTH`] (the parser recurses once per level). Validation refuses what would
+//! make the dynamics meaningless: non-finite numbers, masses that are not positive or above
+//! [`MAX_LINK_MASS_KG`], inertia tensors that are not positive definite or violate the triangle
+//! inequality of their principal moments, and joint limits that are not finite or reversed.
 
 use std::collections::{HashMap, HashSet};
+use std::io::Read;
 use std::path::Path;
 
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -127,7 +135,98 @@ pub enum ModelError {
     /// A URDF with no moving joint.
     #[error("URDF has no revolute, continuous or prismatic joint")]
     NoJoints,
+    /// The path is not a regular file (a device, a FIFO, a directory, ...).
+    #[error("URDF path {path} is not a regular file ({kind})")]
+    NotAFile {
+        /// The path given.
+        path: String,
+        /// What it is instead.
+        kind: &'static str,
+    },
+    /// The file is larger than [`MAX_URDF_BYTES`].
+    #[error("URDF file {path} is larger than the limit of {limit} bytes")]
+    FileTooLarge {
+        /// The path given.
+        path: String,
+        /// The limit, bytes.
+        limit: usize,
+    },
+    /// The text is larger than [`MAX_URDF_BYTES`].
+    #[error("URDF text is {size} bytes, more than the limit of {limit} bytes")]
+    TooLarge {
+        /// Its size, bytes.
+        size: usize,
+        /// The limit, bytes.
+        limit: usize,
+    },
+    /// Elements nest deeper than [`MAX_XML_DEPTH`].
+    #[error("URDF elements nest deeper than the limit of {limit} levels at line {line}")]
+    TooDeep {
+        /// The limit, levels.
+        limit: usize,
+        /// The line (from 1) of the start tag that goes past it.
+        line: usize,
+    },
+    /// A link mass above [`MAX_LINK_MASS_KG`].
+    #[error("link '{link}' has mass {mass:e} kg, more than the limit of {limit:e} kg")]
+    MassTooLarge {
+        /// The link.
+        link: String,
+        /// Its mass.
+        mass: f64,
+        /// The limit, kg.
+        limit: f64,
+    },
+    /// An inertia tensor that is not positive definite, or whose principal moments violate the
+    /// triangle inequality (no rigid body has it).
+    #[error("link '{link}' has an inertia that is {problem} (ixx {ixx}, iyy {iyy}, izz {izz}, ixy {ixy}, ixz {ixz}, iyz {iyz})")]
+    InvalidInertia {
+        /// The link.
+        link: String,
+        /// `not positive definite` or `violating the triangle inequality of its principal moments`.
+        problem: &'static str,
+        /// The tensor as written in the URDF.
+        ixx: f64,
+        /// See `ixx`.
+        iyy: f64,
+        /// See `ixx`.
+        izz: f64,
+        /// See `ixx`.
+        ixy: f64,
+        /// See `ixx`.
+        ixz: f64,
+        /// See `ixx`.
+        iyz: f64,
+    },
+    /// A joint whose lower limit is above its upper limit.
+    #[error("joint '{joint}' has lower limit {lower} above its upper limit {upper}")]
+    ReversedLimits {
+        /// The joint.
+        joint: String,
+        /// Its lower limit.
+        lower: f64,
+        /// Its upper limit.
+        upper: f64,
+    },
 }
+
+/// The largest URDF accepted, bytes, as a file or as text. The template is about 4 kB; a URDF
+/// with many meshes listed stays far below this.
+pub const MAX_URDF_BYTES: usize = 4 * 1024 * 1024;
+
+/// The deepest element nesting accepted. A URDF is 4-5 levels deep (robot, link, visual,
+/// geometry, mesh); vendor extensions add a few more. The XML parser recurses once per level,
+/// so this bounds its stack and time.
+pub const MAX_XML_DEPTH: usize = 64;
+
+/// The largest link mass accepted, kg: far above any body segment or device, and far below the
+/// masses at which the dynamics (mass times gravity times lever arm) would overflow.
+pub const MAX_LINK_MASS_KG: f64 = 1e6;
+
+/// Relative tolerance of the triangle inequality of principal moments: I1 + I2 >= I3 is
+/// accepted down to I1 + I2 = I3 - tolerance * (I1 + I2 + I3), so that a thin rod or disk
+/// written with rounded numbers still passes.
+pub const INERTIA_TRIANGLE_TOLERANCE: f64 = 1e-4;
 
 /// The kind of a moving joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -241,14 +340,14 @@ pub struct LegModel {
 impl LegModel {
     /// Reads and compiles a URDF file.
     pub fn from_urdf_file(path: impl AsRef<Path>) -> Result<Self, ModelError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ModelError::Io { path: path.display().to_string(), source })?;
+        let text = read_urdf_file(path.as_ref())?;
         Self::from_urdf_str(&text)
     }
 
-    /// Parses and compiles URDF text.
+    /// Parses and compiles URDF text. Text above [`MAX_URDF_BYTES`] or nesting elements deeper
+    /// than [`MAX_XML_DEPTH`] is refused before it reaches the XML parser.
     pub fn from_urdf_str(text: &str) -> Result<Self, ModelError> {
+        check_urdf_text(text)?;
         let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Parse(e.to_string()))?;
         Self::from_urdf(&robot)
     }
@@ -334,6 +433,146 @@ impl LegModel {
     }
 }
 
+/// Reads a URDF file, refusing anything but a regular file of at most [`MAX_URDF_BYTES`], and
+/// its text with [`check_urdf_text`]. For callers that hand URDF text to `urdf-rs` themselves.
+pub fn read_urdf_file(path: &Path) -> Result<String, ModelError> {
+    let name = || path.display().to_string();
+    let io = |source| ModelError::Io { path: name(), source };
+    let check = |meta: &std::fs::Metadata| {
+        if !meta.is_file() {
+            return Err(ModelError::NotAFile { path: name(), kind: file_kind(&meta.file_type()) });
+        }
+        if meta.len() > MAX_URDF_BYTES as u64 {
+            return Err(ModelError::FileTooLarge { path: name(), limit: MAX_URDF_BYTES });
+        }
+        Ok(())
+    };
+    // Before opening: opening a FIFO blocks until a writer appears.
+    check(&std::fs::metadata(path).map_err(io)?)?;
+    let file = std::fs::File::open(path).map_err(io)?;
+    // Again on the open file, in case the path was replaced in between.
+    check(&file.metadata().map_err(io)?)?;
+    let mut bytes = Vec::new();
+    // At most one byte past the limit, so that a file that grows after the check stays bounded.
+    file.take(MAX_URDF_BYTES as u64 + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() > MAX_URDF_BYTES {
+        return Err(ModelError::FileTooLarge { path: name(), limit: MAX_URDF_BYTES });
+    }
+    let text = String::from_utf8(bytes).map_err(|e| io(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))?;
+    check_urdf_text(&text)?;
+    Ok(text)
+}
+
+/// What a file that is not a regular file is, for the error message.
+fn file_kind(t: &std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_char_device() {
+            return "character device";
+        }
+        if t.is_block_device() {
+            return "block device";
+        }
+        if t.is_fifo() {
+            return "FIFO";
+        }
+        if t.is_socket() {
+            return "socket";
+        }
+    }
+    if t.is_dir() { "directory" } else { "not a regular file" }
+}
+
+/// Refuses text above [`MAX_URDF_BYTES`] or nesting elements deeper than [`MAX_XML_DEPTH`], in one
+/// linear pass and without recursion, so that the recursive XML parser never sees such input.
+/// [`LegModel::from_urdf_str`] calls it; so should anyone handing URDF text to `urdf-rs`.
+///
+/// The scan follows XML's lexical rules: comments, CDATA sections, processing instructions and
+/// declarations (`<!DOCTYPE ...>`) open no element, `>` inside a quoted attribute value does not
+/// end a tag, and a self-closing tag opens none. A construct left unterminated ends the scan; the
+/// parser then refuses the text, as everything after it lies inside that construct.
+pub fn check_urdf_text(text: &str) -> Result<(), ModelError> {
+    if text.len() > MAX_URDF_BYTES {
+        return Err(ModelError::TooLarge { size: text.len(), limit: MAX_URDF_BYTES });
+    }
+    let b = text.as_bytes();
+    let mut depth = 0usize;
+    let mut i = 0;
+    while let Some(start) = find(b, i, b"<") {
+        let rest = &b[start..];
+        let end = if rest.starts_with(b"<!--") {
+            find(b, start + 4, b"-->").map(|e| e + 3)
+        } else if rest.starts_with(b"<![CDATA[") {
+            find(b, start + 9, b"]]>").map(|e| e + 3)
+        } else if rest.starts_with(b"<?") {
+            find(b, start + 2, b"?>").map(|e| e + 2)
+        } else if rest.starts_with(b"<!") {
+            declaration_end(b, start + 2)
+        } else {
+            tag_end(b, start + 1).map(|gt| {
+                if rest.starts_with(b"</") {
+                    depth = depth.saturating_sub(1);
+                } else if b[gt - 1] != b'/' {
+                    depth += 1;
+                }
+                gt + 1
+            })
+        };
+        if depth > MAX_XML_DEPTH {
+            let line = 1 + b[..start].iter().filter(|&&c| c == b'\n').count();
+            return Err(ModelError::TooDeep { limit: MAX_XML_DEPTH, line });
+        }
+        match end {
+            Some(end) => i = end,
+            None => return Ok(()),
+        }
+    }
+    Ok(())
+}
+
+/// Index of the first `pattern` in `b` at or after `from`.
+fn find(b: &[u8], from: usize, pattern: &[u8]) -> Option<usize> {
+    b.get(from..)?.windows(pattern.len()).position(|w| w == pattern).map(|p| p + from)
+}
+
+/// Index of the `>` that ends a tag whose body starts at `from`, skipping quoted values.
+fn tag_end(b: &[u8], from: usize) -> Option<usize> {
+    let mut quote = None;
+    for (k, &c) in b.iter().enumerate().skip(from) {
+        match quote {
+            Some(q) if c == q => quote = None,
+            Some(_) => {}
+            None if c == b'"' || c == b'\'' => quote = Some(c),
+            None if c == b'>' => return Some(k),
+            None => {}
+        }
+    }
+    None
+}
+
+/// One past the `>` that ends a `<!...>` declaration whose body starts at `from`, skipping
+/// quoted values, comments and a bracketed internal subset.
+fn declaration_end(b: &[u8], from: usize) -> Option<usize> {
+    let mut quote = None;
+    let mut brackets = 0usize;
+    let mut k = from;
+    while let Some(&c) = b.get(k) {
+        match quote {
+            Some(q) if c == q => quote = None,
+            Some(_) => {}
+            None if b[k..].starts_with(b"<!--") => k = find(b, k + 4, b"-->")? + 2,
+            None if c == b'"' || c == b'\'' => quote = Some(c),
+            None if c == b'[' => brackets += 1,
+            None if c == b']' => brackets = brackets.saturating_sub(1),
+            None if c == b'>' && brackets == 0 => return Some(k + 1),
+            None => {}
+        }
+        k += 1;
+    }
+    None
+}
+
 fn finite3(element: &'static str, name: &str, field: &'static str, v: &[f64; 3]) -> Result<(), ModelError> {
     for &value in v {
         if !value.is_finite() {
@@ -371,8 +610,67 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia, ModelError> {
     if mass < 0.0 || (mass == 0.0 && has_inertia) {
         return Err(ModelError::NonPositiveMass { link: name.to_owned(), mass });
     }
+    if mass > MAX_LINK_MASS_KG {
+        return Err(ModelError::MassTooLarge { link: name.to_owned(), mass, limit: MAX_LINK_MASS_KG });
+    }
+    // A zero tensor is a point mass (or a massless link); any other must be a rigid body's.
+    if has_inertia && let Some(problem) = inertia_problem(&tensor) {
+        return Err(ModelError::InvalidInertia {
+            link: name.to_owned(),
+            problem,
+            ixx: t.ixx,
+            iyy: t.iyy,
+            izz: t.izz,
+            ixy: t.ixy,
+            ixz: t.ixz,
+            iyz: t.iyz,
+        });
+    }
     let origin = pose("link", name, &i.origin)?;
     Ok(Inertia { mass, com: Vector3::zeros(), inertia: tensor }.transformed(&origin))
+}
+
+/// Why a finite, symmetric inertia tensor belongs to no rigid body, if it does not.
+///
+/// It must be positive definite (Sylvester's criterion: the leading principal minors are
+/// positive), and its principal moments must satisfy the triangle inequality I1 + I2 >= I3 for
+/// every permutation. The latter holds exactly when the second moment of the mass distribution,
+/// tr(I)/2 * Id - I, is positive semi-definite (all its principal minors non-negative), which
+/// needs no eigen-decomposition; [`INERTIA_TRIANGLE_TOLERANCE`] widens it slightly. The tensor
+/// is scaled by its largest entry first, so that the minors neither overflow nor underflow.
+fn inertia_problem(tensor: &Matrix3<f64>) -> Option<&'static str> {
+    let scale = tensor.amax();
+    if !(scale > 0.0 && scale.is_finite()) {
+        return Some("not positive definite");
+    }
+    let m = tensor / scale;
+    let minor2 = |a: &Matrix3<f64>, i: usize, j: usize| a[(i, i)] * a[(j, j)] - a[(i, j)] * a[(j, i)];
+    if !(m[(0, 0)] > 0.0 && minor2(&m, 0, 1) > 0.0 && m.determinant() > 0.0) {
+        return Some("not positive definite");
+    }
+    let half_trace = m.trace() / 2.0;
+    let sigma = Matrix3::identity() * (half_trace * (1.0 + INERTIA_TRIANGLE_TOLERANCE)) - m;
+    let diagonal_ok = (0..3).all(|i| sigma[(i, i)] >= 0.0);
+    let minors_ok = [(0, 1), (0, 2), (1, 2)].iter().all(|&(i, j)| minor2(&sigma, i, j) >= 0.0);
+    if !(diagonal_ok && minors_ok && sigma.determinant() >= 0.0) {
+        return Some("violating the triangle inequality of its principal moments");
+    }
+    None
+}
+
+/// Refuses a merged body whose mass, centre of mass or inertia is not finite.
+fn check_body(link: &str, body: &Inertia) -> Result<(), ModelError> {
+    let non_finite = |field, value| ModelError::NonFinite { element: "link", name: link.to_owned(), field, value };
+    if !body.mass.is_finite() {
+        return Err(non_finite("merged mass", body.mass));
+    }
+    if let Some(&value) = body.com.iter().find(|v| !v.is_finite()) {
+        return Err(non_finite("merged centre of mass", value));
+    }
+    if let Some(&value) = body.inertia.iter().find(|v| !v.is_finite()) {
+        return Err(non_finite("merged inertia", value));
+    }
+    Ok(())
 }
 
 /// Where a URDF link ends up: rigidly attached to a moving joint (or the base) at a placement.
@@ -474,10 +772,25 @@ fn compile(robot: &urdf_rs::Robot) -> Result<LegModel, ModelError> {
                 let axis = Unit::try_new(Vector3::from(joint.axis.xyz.0), 1e-12)
                     .ok_or_else(|| ModelError::ZeroAxis { joint: joint.name.clone() })?;
                 let limits = match kind {
+                    // A continuous joint has no position limits: whatever the URDF says is unused.
                     JointKind::Continuous => None,
                     _ => {
+                        // urdf-rs reads an absent limit as 0, so a non-finite one was written.
                         let (lo, hi) = (joint.limit.lower, joint.limit.upper);
-                        (lo.is_finite() && hi.is_finite() && lo < hi).then_some((lo, hi))
+                        for (field, value) in [("limit lower", lo), ("limit upper", hi)] {
+                            if !value.is_finite() {
+                                return Err(ModelError::NonFinite {
+                                    element: "joint",
+                                    name: joint.name.clone(),
+                                    field,
+                                    value,
+                                });
+                            }
+                        }
+                        if lo > hi {
+                            return Err(ModelError::ReversedLimits { joint: joint.name.clone(), lower: lo, upper: hi });
+                        }
+                        (lo < hi).then_some((lo, hi))
                     }
                 };
                 joints.push(Joint {
@@ -502,6 +815,11 @@ fn compile(robot: &urdf_rs::Robot) -> Result<LegModel, ModelError> {
     }
     if joints.is_empty() {
         return Err(ModelError::NoJoints);
+    }
+    // After the fixed joints are merged: sums and parallel-axis terms of finite bodies can overflow.
+    check_body(&root.name, &base_body)?;
+    for joint in &joints {
+        check_body(&joint.link, &joint.body)?;
     }
     Ok(LegModel { name: robot.name.clone(), base_link: root.name.clone(), joints, frames, base_body })
 }

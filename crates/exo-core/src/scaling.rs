@@ -405,6 +405,8 @@ pub fn scale_urdf_with(
     subject: &SubjectBody,
     config: &ScalingConfig,
 ) -> Result<String, ScalingError> {
+    // The bounds of any URDF read (size, nesting depth) before the XML parser sees it.
+    crate::model::check_urdf_text(template_urdf).map_err(|e| ScalingError::Parse(e.to_string()))?;
     let template = urdf_rs::read_from_string(template_urdf).map_err(|e| ScalingError::Parse(e.to_string()))?;
     let robot = scale_robot(&template, subject, config)?;
     let body = urdf_rs::write_to_string(&robot).map_err(|e| ScalingError::Write(e.to_string()))?;

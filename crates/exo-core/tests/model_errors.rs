@@ -152,3 +152,64 @@ fn no_moving_joint() {
     let e = err(r#"<robot name="x"><link name="a"/><link name="b"/><joint name="f" type="fixed"><parent link="a"/><child link="b"/></joint></robot>"#);
     assert_eq!(e.to_string(), "URDF has no revolute, continuous or prismatic joint");
 }
+
+#[test]
+fn a_1e308_kg_link_is_refused() {
+    let e = err(&template_with(r#"<mass value="3.2475"/>"#, r#"<mass value="1e308"/>"#));
+    assert!(matches!(e, ModelError::MassTooLarge { .. }), "{e:?}");
+    assert_eq!(e.to_string(), "link 'calf' has mass 1e308 kg, more than the limit of 1e6 kg");
+}
+
+#[test]
+fn a_merged_body_that_overflows_is_refused() {
+    // Each link is finite and valid, but welding the device to the calf overflows the sum.
+    let huge = r#"ixx="1.7e308" iyy="1.7e308" izz="1.7e308""#;
+    let text = template_with(r#"ixx="0.0404" iyy="0.0404" izz="0.0066""#, huge)
+        .replacen(r#"ixx="0.0035" iyy="0.0038" izz="0.001""#, huge, 1);
+    let e = err(&text);
+    assert_eq!(e.to_string(), "link 'calf': merged inertia is not finite (inf)");
+}
+
+#[test]
+fn a_negative_inertia_is_refused() {
+    let e = err(&template_with(r#"ixx="0.0404" iyy="0.0404" izz="0.0066""#, r#"ixx="-0.0404" iyy="0.0404" izz="0.0066""#));
+    assert!(matches!(e, ModelError::InvalidInertia { .. }), "{e:?}");
+    assert_eq!(
+        e.to_string(),
+        "link 'calf' has an inertia that is not positive definite (ixx -0.0404, iyy 0.0404, izz 0.0066, ixy 0, ixz 0, iyz 0)"
+    );
+    // Positive diagonal, but the off-diagonal terms make it indefinite.
+    let e = err(&template_with(r#"ixx="0.0404" iyy="0.0404" izz="0.0066" ixy="0""#, r#"ixx="0.0404" iyy="0.0404" izz="0.0066" ixy="0.05""#));
+    assert!(e.to_string().starts_with("link 'calf' has an inertia that is not positive definite"), "{e}");
+}
+
+#[test]
+fn an_inertia_violating_the_triangle_inequality_is_refused() {
+    let e = err(&template_with(r#"ixx="0.0009" iyy="0.0032" izz="0.003""#, r#"ixx="0.0009" iyy="0.0032" izz="0.0005""#));
+    assert_eq!(
+        e.to_string(),
+        "link 'foot_rear' has an inertia that is violating the triangle inequality of its principal moments \
+         (ixx 0.0009, iyy 0.0032, izz 0.0005, ixy 0, ixz 0, iyz 0)"
+    );
+    // A thin disk sits on the boundary (I1 + I2 = I3) and is a rigid body.
+    LegModel::from_urdf_str(&template_with(r#"ixx="0.0009" iyy="0.0032" izz="0.003""#, r#"ixx="0.0016" iyy="0.0016" izz="0.0032""#))
+        .unwrap();
+}
+
+#[test]
+fn a_nan_joint_limit_is_refused() {
+    let e = err(&template_with(r#"<limit lower="-0.6" upper="0.9""#, r#"<limit lower="NaN" upper="0.9""#));
+    assert_eq!(e.to_string(), "joint 'mtp': limit lower is not finite (NaN)");
+    let e = err(&template_with(r#"<limit lower="-0.6" upper="0.9""#, r#"<limit lower="-0.6" upper="inf""#));
+    assert_eq!(e.to_string(), "joint 'mtp': limit upper is not finite (inf)");
+    let e = err(&template_with(r#"<limit lower="-0.6" upper="0.9""#, r#"<limit lower="0.9" upper="-0.6""#));
+    assert_eq!(e.to_string(), "joint 'mtp' has lower limit 0.9 above its upper limit -0.6");
+}
+
+#[test]
+fn absent_limits_stay_absent() {
+    let text = template_with(r#"<limit lower="-0.6" upper="0.9" effort="50" velocity="10"/>"#, r#"<limit effort="50" velocity="10"/>"#);
+    let model = LegModel::from_urdf_str(&text).unwrap();
+    let mtp = model.joint_index("mtp").unwrap();
+    assert_eq!(model.joints()[mtp].limits, None);
+}

@@ -216,6 +216,52 @@ pub enum ModelFileError {
         #[source]
         source: std::io::Error,
     },
+    /// The path is not a regular file (a FIFO, a device, a directory, ...): refused before it is
+    /// opened, so that reading can neither block nor run without end.
+    #[error("{path}: {kind} is not a model file (a model file must be a regular file)")]
+    NotARegularFile {
+        /// The path.
+        path: PathBuf,
+        /// What it is, e.g. `a FIFO`, `a character device`.
+        kind: &'static str,
+    },
+    /// The file is larger than the size limit (`LoadLimits::max_bytes`, by default
+    /// `MAX_FILE_BYTES`).
+    #[error(
+        "{path}: model file has at least {size} bytes, above the limit of {limit} bytes (LoadLimits::max_bytes)"
+    )]
+    FileTooLarge {
+        /// The file.
+        path: PathBuf,
+        /// Its size as reported, or the number of bytes read when the read was cut off.
+        size: u64,
+        /// The limit.
+        limit: u64,
+    },
+    /// The bytes given to parse are more than the size limit (`LoadLimits::max_bytes`).
+    #[error(
+        "model file contents have {size} bytes, above the limit of {limit} bytes (LoadLimits::max_bytes)"
+    )]
+    TooLarge {
+        /// The number of bytes given.
+        size: u64,
+        /// The limit.
+        limit: u64,
+    },
+    /// The model has more training (or inducing) points than the limit
+    /// (`LoadLimits::max_points`, by default `MAX_TRAINING_POINTS`): loading it would take
+    /// O(n^3) time and O(n^2) memory. Checked before the kernel matrix is built.
+    #[error(
+        "model file has {found} {field} points, above the limit of {limit} (LoadLimits::max_points; loading costs O(n^3))"
+    )]
+    TooManyPoints {
+        /// `x_train` or `inducing_points`.
+        field: &'static str,
+        /// The number of points in the file.
+        found: usize,
+        /// The limit.
+        limit: usize,
+    },
     /// The file ends early: it was truncated.
     #[error("model file is truncated: {detail}")]
     Truncated {

@@ -11,7 +11,14 @@
 //! the std) is recomputed at load, which keeps a 1000-point exact model near 80 kB instead of
 //! 11 MB. Version 1 files carry the factor `cholesky_lower_packed`; it is checked to factor the
 //! recomputed kernel matrix and then dropped.
+//!
+//! Reading is bounded ([`LoadLimits`]): the path must be a regular file (a FIFO or a device such
+//! as `/dev/zero` is refused before it is opened) of at most [`MAX_FILE_BYTES`], and the model
+//! at most [`MAX_TRAINING_POINTS`] training (or inducing) points, checked right after parsing,
+//! before anything is sized from them or factorised. Every array length is checked against the
+//! others (and the input count against [`MAX_INPUTS`]) before a model is built from them.
 
+use std::io::Read;
 use std::path::Path;
 
 use serde::{Deserialize, Deserializer, Serialize};
@@ -23,7 +30,8 @@ use sha2::{Digest, Sha256};
 use crate::error::{GprError, ModelFileError};
 use crate::estimate::{ActivationModel, TrainingBox};
 use crate::exact::{ExactParts, GprModel};
-use crate::kernel::{Kernel, KernelFamily};
+use crate::kernel::{Kernel, KernelFamily, MAX_INPUTS};
+use crate::linalg::packed_len;
 use crate::meta::{ModelMeta, OutputNormalization, Provenance};
 use crate::sparse::{SparseGprModel, SparseParts};
 
@@ -33,6 +41,58 @@ pub const FORMAT_NAME: &str = "exo-gpr-model";
 pub const FORMAT_VERSION: u32 = 2;
 /// The oldest format version this build reads.
 pub const OLDEST_FORMAT_VERSION: u32 = 1;
+
+/// The default largest model file, in bytes: 64 MiB. A version 2 exact model takes about 60 to
+/// 80 bytes per training point (80 kB for n = 1000); a version 1 file also stores the packed
+/// factor, n (n + 1) / 2 values (about 11 MB for n = 1000, 44 MB for n = 2000), which is what this
+/// limit leaves room for. Parsing holds a few times the file's size in memory.
+pub const MAX_FILE_BYTES: u64 = 64 * 1024 * 1024;
+
+/// The default largest number of training points of an exact model (and of inducing points of
+/// a sparse one). Loading an exact model costs O(n^3) time and O(n^2) memory (the kernel matrix,
+/// its factor and its eigendecomposition are rebuilt): measured in release on the 2-core
+/// development machine (two runs, other builds running), 1.0 to 1.2 s for n = 1000 and 11 to
+/// 14 s for n = 2000 (synthetic RBF models, two inputs; `load_time_at_the_point_cap` in
+/// `tests/model_file.rs`); the bundled `models/s1-default.gpr.json` has n = 1000 and loads in
+/// about 1 s. A caller that means to load a larger model raises [`LoadLimits::max_points`].
+pub const MAX_TRAINING_POINTS: usize = 2000;
+
+/// Bounds on what reading a model file may cost, checked before the cost is incurred.
+///
+/// [`AnyModel::load`] and the other functions without `_with` use [`LoadLimits::DEFAULT`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoadLimits {
+    /// The largest number of training points (exact model) or inducing points (sparse model).
+    pub max_points: usize,
+    /// The largest file (or byte buffer), in bytes.
+    pub max_bytes: u64,
+}
+
+impl LoadLimits {
+    /// [`MAX_TRAINING_POINTS`] and [`MAX_FILE_BYTES`].
+    pub const DEFAULT: Self = Self {
+        max_points: MAX_TRAINING_POINTS,
+        max_bytes: MAX_FILE_BYTES,
+    };
+
+    /// These limits with another largest number of points.
+    #[must_use]
+    pub const fn with_max_points(self, max_points: usize) -> Self {
+        Self { max_points, ..self }
+    }
+
+    /// These limits with another largest file size, in bytes.
+    #[must_use]
+    pub const fn with_max_bytes(self, max_bytes: u64) -> Self {
+        Self { max_bytes, ..self }
+    }
+}
+
+impl Default for LoadLimits {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
 
 /// A model read from a file: exact or sparse.
 #[derive(Debug, Clone)]
@@ -44,16 +104,34 @@ pub enum AnyModel {
 }
 
 impl AnyModel {
-    /// Reads a model file of either kind.
+    /// Reads a model file of either kind, within [`LoadLimits::DEFAULT`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelFileError> {
-        let bytes = read(path.as_ref())?;
-        Self::from_json_bytes(&bytes)
+        Self::load_with(path, &LoadLimits::DEFAULT)
     }
 
-    /// Parses the contents of a model file.
+    /// Reads a model file of either kind, within `limits`: the path must be a regular file of
+    /// at most `limits.max_bytes` bytes, the model at most `limits.max_points` points.
+    pub fn load_with(path: impl AsRef<Path>, limits: &LoadLimits) -> Result<Self, ModelFileError> {
+        let bytes = read(path.as_ref(), limits.max_bytes)?;
+        Self::from_json_bytes_with(&bytes, limits)
+    }
+
+    /// Parses the contents of a model file, within [`LoadLimits::DEFAULT`].
     pub fn from_json_bytes(bytes: &[u8]) -> Result<Self, ModelFileError> {
+        Self::from_json_bytes_with(bytes, &LoadLimits::DEFAULT)
+    }
+
+    /// Parses the contents of a model file, within `limits`.
+    pub fn from_json_bytes_with(bytes: &[u8], limits: &LoadLimits) -> Result<Self, ModelFileError> {
+        let size = u64::try_from(bytes.len()).unwrap_or(u64::MAX);
+        if size > limits.max_bytes {
+            return Err(ModelFileError::TooLarge {
+                size,
+                limit: limits.max_bytes,
+            });
+        }
         let (version, payload) = open_envelope(bytes)?;
-        payload_to_model(payload.get(), version)
+        payload_to_model(payload.get(), version, limits.max_points)
     }
 
     /// The model as a trait object for the controller.
@@ -74,14 +152,24 @@ impl AnyModel {
 }
 
 impl GprModel {
-    /// Reads an exact model file.
+    /// Reads an exact model file, within [`LoadLimits::DEFAULT`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelFileError> {
         of_kind(AnyModel::load(path)?)
     }
 
-    /// Parses the contents of an exact model file.
+    /// Reads an exact model file, within `limits` (see [`AnyModel::load_with`]).
+    pub fn load_with(path: impl AsRef<Path>, limits: &LoadLimits) -> Result<Self, ModelFileError> {
+        of_kind(AnyModel::load_with(path, limits)?)
+    }
+
+    /// Parses the contents of an exact model file, within [`LoadLimits::DEFAULT`].
     pub fn from_json_bytes(bytes: &[u8]) -> Result<Self, ModelFileError> {
         of_kind(AnyModel::from_json_bytes(bytes)?)
+    }
+
+    /// Parses the contents of an exact model file, within `limits`.
+    pub fn from_json_bytes_with(bytes: &[u8], limits: &LoadLimits) -> Result<Self, ModelFileError> {
+        of_kind(AnyModel::from_json_bytes_with(bytes, limits)?)
     }
 
     /// The model file contents.
@@ -108,14 +196,24 @@ impl GprModel {
 }
 
 impl SparseGprModel {
-    /// Reads a sparse model file.
+    /// Reads a sparse model file, within [`LoadLimits::DEFAULT`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelFileError> {
         of_kind(AnyModel::load(path)?)
     }
 
-    /// Parses the contents of a sparse model file.
+    /// Reads a sparse model file, within `limits` (see [`AnyModel::load_with`]).
+    pub fn load_with(path: impl AsRef<Path>, limits: &LoadLimits) -> Result<Self, ModelFileError> {
+        of_kind(AnyModel::load_with(path, limits)?)
+    }
+
+    /// Parses the contents of a sparse model file, within [`LoadLimits::DEFAULT`].
     pub fn from_json_bytes(bytes: &[u8]) -> Result<Self, ModelFileError> {
         of_kind(AnyModel::from_json_bytes(bytes)?)
+    }
+
+    /// Parses the contents of a sparse model file, within `limits`.
+    pub fn from_json_bytes_with(bytes: &[u8], limits: &LoadLimits) -> Result<Self, ModelFileError> {
+        of_kind(AnyModel::from_json_bytes_with(bytes, limits)?)
     }
 
     /// The model file contents.
@@ -221,11 +319,95 @@ fn envelope(payload: &Payload) -> String {
     )
 }
 
-fn read(path: &Path) -> Result<Vec<u8>, ModelFileError> {
-    std::fs::read(path).map_err(|source| ModelFileError::Io {
+/// Reads the model file at `path`: a regular file (checked before it is opened, so a FIFO
+/// cannot block and a device cannot stream forever, and again on the opened file) of at most
+/// `max_bytes` bytes.
+fn read(path: &Path, max_bytes: u64) -> Result<Vec<u8>, ModelFileError> {
+    let io = |source| ModelFileError::Io {
         path: path.to_path_buf(),
         source,
-    })
+    };
+    check_regular(path, &std::fs::metadata(path).map_err(io)?, max_bytes)?;
+    let file = std::fs::File::open(path).map_err(io)?;
+    // The path may have been replaced between the two calls: check what was opened.
+    let meta = file.metadata().map_err(io)?;
+    check_regular(path, &meta, max_bytes)?;
+    read_capped(file, path, meta.len(), max_bytes)
+}
+
+/// Refuses anything but a regular file of at most `max_bytes` bytes.
+fn check_regular(
+    path: &Path,
+    meta: &std::fs::Metadata,
+    max_bytes: u64,
+) -> Result<(), ModelFileError> {
+    if !meta.is_file() {
+        return Err(ModelFileError::NotARegularFile {
+            path: path.to_path_buf(),
+            kind: file_kind(&meta.file_type()),
+        });
+    }
+    if meta.len() > max_bytes {
+        return Err(ModelFileError::FileTooLarge {
+            path: path.to_path_buf(),
+            size: meta.len(),
+            limit: max_bytes,
+        });
+    }
+    Ok(())
+}
+
+/// A name for a kind of file that is not a regular file.
+fn file_kind(t: &std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO";
+        }
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+    }
+    if t.is_dir() {
+        "a directory"
+    } else {
+        "not a regular file"
+    }
+}
+
+/// Reads at most `max_bytes` bytes, and refuses the input if there are more (a file that grows
+/// while it is read, or a reader without end): `Read::take(max_bytes + 1)` bounds the read.
+fn read_capped(
+    reader: impl Read,
+    path: &Path,
+    size_hint: u64,
+    max_bytes: u64,
+) -> Result<Vec<u8>, ModelFileError> {
+    let capacity = usize::try_from(size_hint.min(max_bytes)).unwrap_or(0);
+    let mut bytes = Vec::with_capacity(capacity);
+    reader
+        .take(max_bytes.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(|source| ModelFileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    let size = u64::try_from(bytes.len()).unwrap_or(u64::MAX);
+    if size > max_bytes {
+        return Err(ModelFileError::FileTooLarge {
+            path: path.to_path_buf(),
+            size,
+            limit: max_bytes,
+        });
+    }
+    Ok(bytes)
 }
 
 fn write(path: &Path, contents: &str) -> Result<(), ModelFileError> {
@@ -591,10 +773,79 @@ fn flatten_rows(field: &'static str, rows: Vec<Vec<f64>>, d: usize) -> Result<Ve
     Ok(flat)
 }
 
-fn payload_to_model(payload: &str, version: u32) -> Result<AnyModel, ModelFileError> {
+/// Refuses more than `max_points` points in `field`.
+fn check_point_count(
+    field: &'static str,
+    found: usize,
+    max_points: usize,
+) -> Result<(), ModelFileError> {
+    if found > max_points {
+        return Err(ModelFileError::TooManyPoints {
+            field,
+            found,
+            limit: max_points,
+        });
+    }
+    Ok(())
+}
+
+/// Refuses an array whose length disagrees with the one the other fields imply.
+fn check_len(field: &'static str, found: usize, expected: usize) -> Result<(), GprError> {
+    if found != expected {
+        return Err(GprError::Length {
+            field,
+            expected,
+            found,
+        });
+    }
+    Ok(())
+}
+
+/// The sizes in the payload, checked before anything is sized from them: the input count
+/// (from `inputs.names`) within 1..=[`MAX_INPUTS`], the point count within `max_points`, and
+/// every array's length against them (a version 1 factor's length is checked with its
+/// version). Values are checked later, by the model.
+fn check_sizes(p: &Payload, max_points: usize) -> Result<(), ModelFileError> {
+    let d = p.inputs.names.len();
+    if d == 0 || d > MAX_INPUTS {
+        return Err(GprError::InputCount {
+            max: MAX_INPUTS,
+            found: d,
+        }
+        .into());
+    }
+    if let Some(e) = &p.exact {
+        let n = e.x_train.len();
+        check_point_count("x_train", n, max_points)?;
+        check_len("y_train", e.y_train.len(), n)?;
+        check_len("alpha", e.alpha.len(), n)?;
+    }
+    if let Some(s) = &p.sparse {
+        let m = s.inducing_points.len();
+        check_point_count("inducing_points", m, max_points)?;
+        check_len("weights", s.weights.len(), m)?;
+        check_len("cholesky_kuu", s.cholesky_kuu_packed.len(), packed_len(m))?;
+        check_len("cholesky_b", s.cholesky_b_packed.len(), packed_len(m))?;
+        if s.n_train < m {
+            return Err(GprError::InducingCount {
+                m,
+                n_train: s.n_train,
+            }
+            .into());
+        }
+    }
+    Ok(())
+}
+
+fn payload_to_model(
+    payload: &str,
+    version: u32,
+    max_points: usize,
+) -> Result<AnyModel, ModelFileError> {
     let p: Payload = serde_json::from_str(payload).map_err(|e| ModelFileError::Schema {
         detail: e.to_string(),
     })?;
+    check_sizes(&p, max_points)?;
     let family = match (p.kernel.family.as_str(), p.kernel.nu) {
         ("rbf", None) => KernelFamily::Rbf,
         ("rbf", Some(nu)) => {
@@ -644,7 +895,11 @@ fn payload_to_model(payload: &str, version: u32) -> Result<AnyModel, ModelFileEr
     match (p.model.as_str(), p.exact, p.sparse) {
         ("exact", Some(e), None) => {
             let factor = match (version, e.cholesky_lower_packed) {
-                (1, Some(l)) => Some(l),
+                (1, Some(l)) => {
+                    // Its length, before the kernel matrix is factorised.
+                    check_len("cholesky_lower", l.len(), packed_len(e.x_train.len()))?;
+                    Some(l)
+                }
                 (1, None) => {
                     return Err(ModelFileError::Schema {
                         detail:
@@ -728,5 +983,30 @@ fn payload_to_model(payload: &str, version: u32) -> Result<AnyModel, ModelFileEr
         (other, _, _) => Err(ModelFileError::Schema {
             detail: format!("model {other:?} is not one of \"exact\", \"sparse\""),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::panic)]
+
+    use super::*;
+
+    #[cfg(unix)]
+    #[test]
+    fn an_endless_reader_stops_at_the_size_cap() {
+        // What `read` does after its metadata checks, on a reader without end: the read is cut
+        // at the limit plus one byte and refused.
+        let path = Path::new("/dev/zero");
+        let file = std::fs::File::open(path).unwrap();
+        match read_capped(file, path, 0, 1 << 20) {
+            Err(ModelFileError::FileTooLarge { size, limit, .. }) => {
+                assert_eq!((size, limit), ((1 << 20) + 1, 1 << 20));
+            }
+            other => panic!("{other:?}"),
+        }
+        // At the limit exactly, the bytes are returned.
+        let bytes = read_capped(&[7u8; 100][..], path, 100, 100).unwrap();
+        assert_eq!(bytes.len(), 100);
     }
 }

@@ -14,7 +14,10 @@ pub mod spectral;
 pub use error::{GprError, ModelFileError, PredictError};
 pub use estimate::{ActivationModel, Estimate, FallbackPolicy, TrainingBox};
 pub use exact::{ExactParts, GprModel, StdMethod, pack_lower};
-pub use file::{AnyModel, FORMAT_NAME, FORMAT_VERSION, OLDEST_FORMAT_VERSION};
+pub use file::{
+    AnyModel, FORMAT_NAME, FORMAT_VERSION, LoadLimits, MAX_FILE_BYTES, MAX_TRAINING_POINTS,
+    OLDEST_FORMAT_VERSION,
+};
 pub use kernel::{Kernel, KernelFamily, MAX_INPUTS};
 pub use meta::{ModelMeta, OutputNormalization, Provenance};
 pub use sparse::{SparseGprModel, SparseParts};

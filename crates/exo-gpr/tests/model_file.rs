@@ -5,7 +5,11 @@
 mod common;
 
 use exo_gpr::file::payload_sha256;
-use exo_gpr::{GprModel, KernelFamily, ModelFileError, SparseGprModel};
+use exo_gpr::{
+    AnyModel, GprModel, KernelFamily, LoadLimits, MAX_FILE_BYTES, MAX_TRAINING_POINTS,
+    ModelFileError, SparseGprModel,
+};
+use proptest::prelude::*;
 use serde_json::{Value, json};
 
 fn small_model() -> GprModel {
@@ -477,5 +481,468 @@ fn sparse_files_round_trip_and_check_their_factor() {
     assert_eq!(
         e.to_string(),
         "model file payload is invalid: weights[2] is not finite (NaN)"
+    );
+}
+
+// ----- bounded reads: size, file kind, point count, declared sizes -----
+
+/// The bundled model of the repository (1000 training points).
+fn bundled_model_bytes() -> Vec<u8> {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/s1-default.gpr.json");
+    std::fs::read(path).unwrap()
+}
+
+#[test]
+fn dev_zero_is_refused_at_the_size_cap() {
+    // `/dev/zero` never ends: it is refused from its metadata, before it is opened or read (the
+    // cut-off read itself is tested on `/dev/zero` in `src/file.rs`).
+    let start = std::time::Instant::now();
+    let e = AnyModel::load("/dev/zero").unwrap_err();
+    assert!(matches!(e, ModelFileError::NotARegularFile { .. }), "{e:?}");
+    assert_eq!(
+        e.to_string(),
+        "/dev/zero: a character device is not a model file (a model file must be a regular file)"
+    );
+    let e = GprModel::load_with("/dev/zero", &LoadLimits::DEFAULT.with_max_bytes(10)).unwrap_err();
+    assert!(matches!(e, ModelFileError::NotARegularFile { .. }), "{e:?}");
+    assert!(start.elapsed() < std::time::Duration::from_secs(1));
+}
+
+#[cfg(unix)]
+#[test]
+fn a_fifo_is_refused_without_hanging() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("model.gpr.json");
+    let status = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    // Opening a FIFO for reading blocks until a writer appears: run the load on a thread and
+    // give it a deadline, so a regression fails instead of hanging the test run.
+    let path = fifo.clone();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(SparseGprModel::load(&path).map(|_| ()));
+    });
+    let result = rx
+        .recv_timeout(std::time::Duration::from_secs(5))
+        .expect("loading a FIFO hangs");
+    let e = result.unwrap_err();
+    assert!(matches!(e, ModelFileError::NotARegularFile { .. }), "{e:?}");
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "{}: a FIFO is not a model file (a model file must be a regular file)",
+            fifo.display()
+        )
+    );
+    // A directory is refused the same way.
+    let e = AnyModel::load(dir.path()).unwrap_err();
+    assert!(
+        e.to_string()
+            .ends_with("a directory is not a model file (a model file must be a regular file)")
+    );
+}
+
+#[test]
+fn a_file_above_the_size_cap_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    // A sparse file one byte above the default cap: refused from its size, never read.
+    let big = dir.path().join("big.gpr.json");
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(MAX_FILE_BYTES + 1)
+        .unwrap();
+    let e = GprModel::load(&big).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "{}: model file has at least 67108865 bytes, above the limit of 67108864 bytes (LoadLimits::max_bytes)",
+            big.display()
+        )
+    );
+    // A valid model file above a lowered cap, from a path and from bytes.
+    let text = file_text();
+    let path = dir.path().join("small.gpr.json");
+    std::fs::write(&path, &text).unwrap();
+    let size = text.len() as u64;
+    let limits = LoadLimits::DEFAULT.with_max_bytes(size - 1);
+    match GprModel::load_with(&path, &limits).unwrap_err() {
+        ModelFileError::FileTooLarge {
+            path: p,
+            size: s,
+            limit,
+        } => assert_eq!((p, s, limit), (path.clone(), size, size - 1)),
+        other => panic!("{other:?}"),
+    }
+    let e = GprModel::from_json_bytes_with(text.as_bytes(), &limits).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "model file contents have {size} bytes, above the limit of {} bytes (LoadLimits::max_bytes)",
+            size - 1
+        )
+    );
+    // At the cap exactly it loads.
+    let limits = LoadLimits::DEFAULT.with_max_bytes(size);
+    assert!(GprModel::load_with(&path, &limits).is_ok());
+}
+
+/// A resealed exact file with `n` training points: any numbers (no fit), built in O(n).
+fn file_with_points(n: usize) -> Vec<u8> {
+    edited(|p| {
+        let (x, y) = common::training_set(n, 7);
+        p["exact"]["x_train"] = json!(x.chunks_exact(2).collect::<Vec<_>>());
+        p["exact"]["y_train"] = json!(y);
+        p["exact"]["alpha"] = json!(y);
+    })
+}
+
+#[test]
+fn four_thousand_training_points_are_refused_before_factorising() {
+    let bytes = file_with_points(4000);
+    assert!(bytes.len() < 400_000, "{} bytes", bytes.len());
+    let start = std::time::Instant::now();
+    let e = GprModel::from_json_bytes(&bytes).unwrap_err();
+    // Factorising 4000 points takes minutes in a debug build: the refusal comes first.
+    assert!(
+        start.elapsed() < std::time::Duration::from_millis(500),
+        "{:?}",
+        start.elapsed()
+    );
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "model file has 4000 x_train points, above the limit of {MAX_TRAINING_POINTS} (LoadLimits::max_points; loading costs O(n^3))"
+        )
+    );
+    // Sparse models: the inducing points are bounded the same way.
+    let model = common::synthetic_model(40, KernelFamily::Rbf);
+    let text = SparseGprModel::from_exact(&model, 10)
+        .unwrap()
+        .to_json_string();
+    let e = SparseGprModel::from_json_bytes_with(
+        text.as_bytes(),
+        &LoadLimits::DEFAULT.with_max_points(9),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ModelFileError::TooManyPoints {
+                field: "inducing_points",
+                found: 10,
+                limit: 9
+            }
+        ),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn a_raised_limit_loads_a_larger_model() {
+    // The same mechanism as raising the default for n > MAX_TRAINING_POINTS, at a size a debug
+    // build factorises quickly: a 12-point model above a cap of 10 is refused, and loads, bit
+    // for bit, once the caller raises the cap.
+    let model = small_model();
+    let text = model.to_json_string();
+    let low = LoadLimits {
+        max_points: 10,
+        max_bytes: MAX_FILE_BYTES,
+    };
+    let e = GprModel::from_json_bytes_with(text.as_bytes(), &low).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ModelFileError::TooManyPoints {
+                found: 12,
+                limit: 10,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    let raised = LoadLimits {
+        max_points: 12,
+        ..low
+    };
+    let back = GprModel::from_json_bytes_with(text.as_bytes(), &raised).unwrap();
+    assert_eq!(back.parts(), model.parts());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.gpr.json");
+    model.save(&path).unwrap();
+    assert!(AnyModel::load_with(&path, &low).is_err());
+    assert_eq!(
+        GprModel::load_with(&path, &raised).unwrap().parts(),
+        model.parts()
+    );
+    // Above the default: refused by default, accepted (up to the model's own checks) when
+    // raised. The numbers here are not a fit, so the raised load fails later, at the weights.
+    let bytes = file_with_points(MAX_TRAINING_POINTS + 1);
+    assert!(matches!(
+        GprModel::from_json_bytes(&bytes).unwrap_err(),
+        ModelFileError::TooManyPoints { .. }
+    ));
+    assert_eq!(LoadLimits::default(), LoadLimits::DEFAULT);
+    assert_eq!(LoadLimits::DEFAULT.max_points, MAX_TRAINING_POINTS);
+}
+
+#[test]
+fn declared_sizes_that_disagree_with_the_arrays_are_refused() {
+    let start = std::time::Instant::now();
+    // The input count is that of `inputs.names`; rows of another width are refused.
+    let bad = edited(|p| {
+        p["inputs"]["names"] = json!(["a", "b", "c"]);
+        p["inputs"]["units"] = json!(["1", "1", "1"]);
+    });
+    assert_eq!(
+        load_err(&bad).to_string(),
+        "model file payload is invalid: training_box.min has 2 values, expected 3"
+    );
+    let bad = edited(|p| {
+        p["inputs"]["names"] = json!(["a", "b", "c"]);
+        p["inputs"]["units"] = json!(["1", "1", "1"]);
+        p["kernel"]["length_scale"] = json!([1.0]);
+        p["training_box"]["min"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!(0.0));
+        p["training_box"]["max"]
+            .as_array_mut()
+            .unwrap()
+            .push(json!(1.0));
+    });
+    assert_eq!(
+        load_err(&bad).to_string(),
+        "model file payload is invalid: x_train: row 0 has 2 values, expected 3 (one per input)"
+    );
+    // More inputs than supported, and none.
+    let names: Vec<String> = (0..17).map(|i| format!("x{i}")).collect();
+    let bad = edited(|p| {
+        p["inputs"]["names"] = json!(names);
+        p["inputs"]["units"] = json!(names);
+    });
+    assert_eq!(
+        load_err(&bad).to_string(),
+        "model file payload is invalid: n_inputs must be between 1 and 8 (got 17)"
+    );
+    let bad = edited(|p| p["inputs"]["names"] = json!([]));
+    assert_eq!(
+        load_err(&bad).to_string(),
+        "model file payload is invalid: n_inputs must be between 1 and 8 (got 0)"
+    );
+    // Weights and targets of another length than x_train, on a large x_train: refused before
+    // the kernel matrix is built.
+    let big = |edit: fn(&mut Value)| {
+        edited(|p| {
+            let (x, y) = common::training_set(2000, 3);
+            p["exact"]["x_train"] = json!(x.chunks_exact(2).collect::<Vec<_>>());
+            p["exact"]["y_train"] = json!(y);
+            p["exact"]["alpha"] = json!(y);
+            edit(p);
+        })
+    };
+    let bad = big(|p| {
+        p["exact"]["alpha"].as_array_mut().unwrap().truncate(5);
+    });
+    assert_eq!(
+        load_err(&bad).to_string(),
+        "model file payload is invalid: alpha has 5 values, expected 2000"
+    );
+    let bad = big(|p| {
+        p["exact"]["y_train"].as_array_mut().unwrap().pop();
+    });
+    assert_eq!(
+        load_err(&bad).to_string(),
+        "model file payload is invalid: y_train has 1999 values, expected 2000"
+    );
+    // A version 1 factor of the wrong length, with 2000 points: refused before factorising.
+    let bad = big(|p| p["exact"]["cholesky_lower_packed"] = json!([1.0, 0.0, 1.0]));
+    let mut root: Value = serde_json::from_slice(&bad).unwrap();
+    root["format_version"] = json!(1);
+    assert_eq!(
+        load_err(&reseal(root)).to_string(),
+        "model file payload is invalid: cholesky_lower has 3 values, expected 2001000"
+    );
+    assert!(
+        start.elapsed() < std::time::Duration::from_secs(2),
+        "{:?}",
+        start.elapsed()
+    );
+    // Sparse: weights and packed factors against the inducing points, n_train against them.
+    let model = common::synthetic_model(40, KernelFamily::Rbf);
+    let text = SparseGprModel::from_exact(&model, 10)
+        .unwrap()
+        .to_json_string();
+    let sparse_err = |edit: &dyn Fn(&mut Value)| {
+        let mut root: Value = serde_json::from_str(&text).unwrap();
+        edit(&mut root["payload"]["sparse"]);
+        SparseGprModel::from_json_bytes(&reseal(root))
+            .unwrap_err()
+            .to_string()
+    };
+    assert_eq!(
+        sparse_err(&|s| {
+            s["weights"].as_array_mut().unwrap().pop();
+        }),
+        "model file payload is invalid: weights has 9 values, expected 10"
+    );
+    assert_eq!(
+        sparse_err(&|s| {
+            s["cholesky_kuu_packed"]
+                .as_array_mut()
+                .unwrap()
+                .push(json!(0.0));
+        }),
+        "model file payload is invalid: cholesky_kuu has 56 values, expected 55"
+    );
+    assert_eq!(
+        sparse_err(&|s| s["cholesky_b_packed"] = json!([1.0])),
+        "model file payload is invalid: cholesky_b has 1 values, expected 55"
+    );
+    assert_eq!(
+        sparse_err(&|s| s["n_train"] = json!(3)),
+        "model file payload is invalid: number of inducing points must be between 1 and n_train = 3 (got 10)"
+    );
+}
+
+/// The envelope's prefix up to the payload, as written by this crate.
+const PAYLOAD_AT: &str = "\"payload\":";
+
+/// `bytes` with its checksum recomputed over the (edited) payload text, when the envelope is
+/// still recognisable and the payload still UTF-8: so that an edit reaches the checks behind
+/// the checksum.
+fn resealed_bytes(bytes: &[u8]) -> Option<Vec<u8>> {
+    let text = std::str::from_utf8(bytes).ok()?;
+    let sum_at = text.find("\"checksum\":\"sha256:")? + 19;
+    let payload_at = text.find(PAYLOAD_AT)? + PAYLOAD_AT.len();
+    let end = text.trim_end().strip_suffix('}')?.len();
+    if sum_at + 64 > payload_at || payload_at > end {
+        return None;
+    }
+    let payload = &text[payload_at..end];
+    Some(
+        format!(
+            "{}{}{}",
+            &text[..sum_at],
+            payload_sha256(payload),
+            &text[sum_at + 64..]
+        )
+        .into_bytes(),
+    )
+}
+
+/// One way of damaging a file.
+#[derive(Debug, Clone)]
+enum Damage {
+    /// XOR the byte at (index modulo length) with a non-zero mask.
+    Flip(usize, u8),
+    /// Replace the byte at (index modulo length).
+    Set(usize, u8),
+    /// Keep only the first (index modulo length) bytes.
+    Truncate(usize),
+}
+
+fn damage() -> impl Strategy<Value = Vec<Damage>> {
+    let one = prop_oneof![
+        (any::<usize>(), 1u8..=255).prop_map(|(i, m)| Damage::Flip(i, m)),
+        (any::<usize>(), any::<u8>()).prop_map(|(i, b)| Damage::Set(i, b)),
+        // Bytes that keep the JSON plausible, so more damage gets past the parser.
+        (
+            any::<usize>(),
+            proptest::sample::select(b"0123456789-+.eE,:[]{}\" nul".to_vec())
+        )
+            .prop_map(|(i, b)| Damage::Set(i, b)),
+        any::<usize>().prop_map(Damage::Truncate),
+    ];
+    proptest::collection::vec(one, 1..4)
+}
+
+fn apply(mut bytes: Vec<u8>, damage: &[Damage]) -> Vec<u8> {
+    for d in damage {
+        if bytes.is_empty() {
+            break;
+        }
+        let len = bytes.len();
+        match *d {
+            Damage::Flip(i, m) => bytes[i % len] ^= m,
+            Damage::Set(i, b) => bytes[i % len] = b,
+            Damage::Truncate(i) => bytes.truncate(i % len),
+        }
+    }
+    bytes
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
+
+    /// Damaged bytes of a small model, as stored and resealed (so the damage reaches the
+    /// schema and the model's checks): loading returns, Ok or Err, without panicking.
+    #[test]
+    fn damaged_model_files_load_or_fail_without_panicking(damage in damage()) {
+        let bad = apply(file_text().into_bytes(), &damage);
+        let _ = AnyModel::from_json_bytes(&bad);
+        if let Some(resealed) = resealed_bytes(&bad) {
+            let _ = AnyModel::from_json_bytes(&resealed);
+        }
+    }
+
+    /// The same on the bundled 1000-point model, loaded with a point limit of 100 so a damaged
+    /// file that still parses is refused before the (slow in debug) factorisation.
+    #[test]
+    fn damaged_bundled_model_loads_or_fails_without_panicking(damage in damage()) {
+        let limits = LoadLimits::DEFAULT.with_max_points(100);
+        let bad = apply(bundled_model_bytes(), &damage);
+        let _ = AnyModel::from_json_bytes_with(&bad, &limits);
+        if let Some(resealed) = resealed_bytes(&bad) {
+            let _ = AnyModel::from_json_bytes_with(&resealed, &limits);
+        }
+    }
+}
+
+#[test]
+fn the_bundled_model_is_within_the_default_limits() {
+    // Not loaded here (slow in a debug build; the runtime's tests load it): its point count
+    // and size are below the defaults.
+    let bytes = bundled_model_bytes();
+    assert!((bytes.len() as u64) < MAX_FILE_BYTES);
+    let root: Value = serde_json::from_slice(&bytes).unwrap();
+    let n = root["payload"]["exact"]["x_train"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert_eq!(n, 1000);
+    assert!(n <= MAX_TRAINING_POINTS);
+    assert!(resealed_bytes(&bytes).unwrap() == bytes);
+}
+
+/// Load times at 1000 and 2000 points (the default cap), for the doc of MAX_TRAINING_POINTS:
+/// `cargo test --release -p exo-gpr --test model_file -- --ignored --nocapture load_time`.
+#[test]
+#[ignore = "timing, run in release"]
+fn load_time_at_the_point_cap() {
+    for n in [1000, MAX_TRAINING_POINTS] {
+        let text = common::synthetic_model(n, KernelFamily::Rbf).to_json_string();
+        let start = std::time::Instant::now();
+        let model = GprModel::from_json_bytes(text.as_bytes()).unwrap();
+        println!(
+            "n = {n}: load {:.2} s ({} bytes, std method {:?})",
+            start.elapsed().as_secs_f64(),
+            text.len(),
+            model.std_method()
+        );
+    }
+    let start = std::time::Instant::now();
+    let bundled = GprModel::from_json_bytes(&bundled_model_bytes()).unwrap();
+    println!(
+        "bundled (n = {}): load {:.2} s",
+        bundled.n_train(),
+        start.elapsed().as_secs_f64()
     );
 }

@@ -184,11 +184,18 @@ pub enum RefusalReason {
     LawUnavailable = 7,
     /// A reset was refused because faults are still detected (`value` holds the fault bits).
     FaultPresent = 8,
+    /// A reset recalibrates the IMUs: refused while the wearer is not standing still and
+    /// upright (`value` holds what was out of bounds, `upper` its bound: knee flexion or thigh
+    /// tilt in degrees, knee rate in deg/s, or the load on a half of the shoe in N).
+    NotStandingStill = 9,
+    /// An emergency stop is latched: the device resumes only on a confirmation at the device,
+    /// not over IPC (a configured policy).
+    EmergencyStopLatched = 10,
 }
 
 impl RefusalReason {
     /// Every reason, in code order (the text table a host prints from).
-    pub const ALL: [Self; 8] = [
+    pub const ALL: [Self; 10] = [
         Self::UnknownCommand,
         Self::UnknownLaw,
         Self::NotFinite,
@@ -197,6 +204,8 @@ impl RefusalReason {
         Self::NotAllowedInState,
         Self::LawUnavailable,
         Self::FaultPresent,
+        Self::NotStandingStill,
+        Self::EmergencyStopLatched,
     ];
 
     /// The wire code.
@@ -220,6 +229,8 @@ impl RefusalReason {
             Self::NotAllowedInState => "not allowed in the supervisor's current state",
             Self::LawUnavailable => "assistance law not configured on this device",
             Self::FaultPresent => "faults are still detected",
+            Self::NotStandingStill => "the wearer must stand still and upright for the reset's recalibration",
+            Self::EmergencyStopLatched => "the emergency stop is latched: confirm the reset at the device",
         }
     }
 }
@@ -259,6 +270,7 @@ impl fmt::Display for Refusal {
             RefusalReason::OutOfRange => write!(f, "{text}: got {}, allowed [{}, {}]", self.value, self.lower, self.upper),
             // Fault bits are integers below 2^32: exact in an f64.
             RefusalReason::FaultPresent => write!(f, "{text} (fault bits {:#x})", self.value as u32),
+            RefusalReason::NotStandingStill => write!(f, "{text}: got {:.0}, allowed up to {:.0}", self.value, self.upper),
             _ => f.write_str(text),
         }
     }
@@ -423,7 +435,7 @@ mod tests {
     #[test]
     fn reason_codes_are_distinct_and_stable() {
         let codes = RefusalReason::ALL.map(RefusalReason::code);
-        assert_eq!(codes, [1, 2, 3, 4, 5, 6, 7, 8]);
+        assert_eq!(codes, [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]);
         assert_eq!(Refusal::fault_present(0x12).to_string(), "faults are still detected (fault bits 0x12)");
         assert_eq!(Refusal::new(RefusalReason::NotInFault).to_string(), "reset needs the supervisor in fault or stopped");
         for r in RefusalReason::ALL {

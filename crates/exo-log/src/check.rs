@@ -3,15 +3,20 @@
 use std::collections::BTreeMap;
 use std::fmt;
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{BufReader, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{Record, op};
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions, SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use serde_json::Value;
 
 use crate::LogError;
 use crate::channels::{CLOSE_METADATA, LOG_STATS, LogStats, MESSAGE_ENCODING, RECOVERY_METADATA, START_KEY};
+use crate::limits::{
+    explain,
+    MAX_RECORD_LEN, RawRecord, bad_length, chunk_records, open_log, parse_record, read_record_at, read_up_to,
+    record_length_limit,
+};
 
 /// One channel of a log.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -106,12 +111,20 @@ impl fmt::Display for LogInfo {
             None => writeln!(f, "records   no /exo/log statistics")?,
         }
         writeln!(f, "channels")?;
-        writeln!(f, "  {:>3}  {:<16} {:<15} {:<16} {:>9} {:>8}", "id", "topic", "schema", "encoding", "messages", "rate Hz")?;
+        writeln!(
+            f,
+            "  {:>3}  {:<16} {:<15} {:<16} {:>9} {:>8}",
+            "id", "topic", "schema", "encoding", "messages", "rate Hz"
+        )?;
         let duration = self.duration_s();
         for c in &self.channels {
             let rate = if duration > 0.0 { format!("{:.2}", c.messages as f64 / duration) } else { "-".to_owned() };
             let encoding = format!("{}/{}", c.message_encoding, c.schema_encoding);
-            writeln!(f, "  {:>3}  {:<16} {:<15} {:<16} {:>9} {:>8}", c.id, c.topic, c.schema_name, encoding, c.messages, rate)?;
+            writeln!(
+                f,
+                "  {:>3}  {:<16} {:<15} {:<16} {:>9} {:>8}",
+                c.id, c.topic, c.schema_name, encoding, c.messages, rate
+            )?;
         }
         for (name, entries) in &self.metadata {
             let shown: Vec<String> = entries
@@ -155,9 +168,7 @@ impl fmt::Display for CheckReport {
 }
 
 fn open(path: &Path) -> Result<(File, u64), LogError> {
-    let file = File::open(path).map_err(|e| LogError::io("open", path, e))?;
-    let size = file.metadata().map_err(|e| LogError::io("stat", path, e))?.len();
-    Ok((file, size))
+    open_log(path)
 }
 
 /// Fails unless the file starts with the MCAP magic.
@@ -171,56 +182,7 @@ pub(crate) fn require_magic(file: &mut File, path: &Path) -> Result<(), LogError
     Ok(())
 }
 
-fn read_up_to(file: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut filled = 0;
-    while filled < buf.len() {
-        match file.read(&mut buf[filled..]) {
-            Ok(0) => break,
-            Ok(n) => filled += n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(filled)
-}
-
-/// Reads the summary section through the footer, as an indexed reader (Foxglove) does.
-pub(crate) fn read_summary(file: &mut File, size: u64) -> mcap::McapResult<Option<mcap::Summary>> {
-    let mut reader = SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
-    while let Some(event) = reader.next_event() {
-        match event? {
-            SummaryReadEvent::ReadRequest(n) => {
-                let read = read_up_to(file, reader.insert(n))?;
-                reader.notify_read(read);
-            }
-            SummaryReadEvent::SeekRequest(to) => {
-                let pos = file.seek(to)?;
-                reader.notify_seeked(pos);
-            }
-        }
-    }
-    Ok(reader.finish())
-}
-
-/// Reads the record at `offset`: its opcode and body.
-fn read_record_at(file: &mut File, offset: u64, max_len: u64) -> std::io::Result<Option<(u8, Vec<u8>)>> {
-    file.seek(SeekFrom::Start(offset))?;
-    let mut head = [0u8; 9];
-    if read_up_to(file, &mut head)? < head.len() {
-        return Ok(None);
-    }
-    let mut len_bytes = [0u8; 8];
-    len_bytes.copy_from_slice(&head[1..]);
-    let len = u64::from_le_bytes(len_bytes);
-    if len > max_len {
-        return Ok(None);
-    }
-    let mut body = vec![0u8; len as usize];
-    if read_up_to(file, &mut body)? < body.len() {
-        return Ok(None);
-    }
-    Ok(Some((head[0], body)))
-}
+pub(crate) use crate::limits::read_summary;
 
 /// What `exo log info` prints: channels, message counts, duration, schemas, metadata and the
 /// dropped-record count. Needs the summary section (a file cut off mid-write goes through
@@ -229,13 +191,16 @@ pub fn info(path: impl AsRef<Path>) -> Result<LogInfo, LogError> {
     let path = path.as_ref();
     let (mut file, size) = open(path)?;
     require_magic(&mut file, path)?;
-    let (profile, library) = match read_record_at(&mut file, 8, size).map_err(|e| LogError::io("read", path, e))? {
-        Some((op::HEADER, body)) => match mcap::parse_record(op::HEADER, &body) {
-            Ok(Record::Header(h)) => (h.profile, h.library),
-            _ => (String::new(), String::new()),
-        },
-        _ => return Err(LogError::invalid(path, "the MCAP header record is missing or damaged")),
-    };
+    let (profile, library) =
+        match read_record_at(&mut file, 8, MAX_RECORD_LEN, size).map_err(|e| LogError::io("read", path, e))? {
+            Ok(raw) if raw.opcode == op::HEADER => match parse_record(op::HEADER, raw.body()) {
+                Ok(Record::Header(h)) => (h.profile, h.library),
+                _ => (String::new(), String::new()),
+            },
+            _ => {
+                return Err(LogError::invalid(path, "the MCAP header record is missing or damaged"));
+            }
+        };
     let summary = read_summary(&mut file, size)
         .map_err(|e| {
             LogError::invalid(
@@ -264,10 +229,33 @@ pub fn info(path: impl AsRef<Path>) -> Result<LogInfo, LogError> {
 
     let mut metadata = Vec::new();
     for index in &summary.metadata_indexes {
-        if let Some((op::METADATA, body)) =
-            read_record_at(&mut file, index.offset, index.length).map_err(|e| LogError::io("read", path, e))?
-            && let Ok(Record::Metadata(m)) = mcap::parse_record(op::METADATA, &body)
-        {
+        // The index's length is a claim: the record's own length must match it, and both are
+        // bounded by the file and by MAX_RECORD_LEN before anything is allocated.
+        let limit = index.length.saturating_sub(9).min(MAX_RECORD_LEN);
+        if let Some(why) = bad_length(
+            "metadata index entry's record",
+            index.offset,
+            index.length.saturating_sub(9),
+            MAX_RECORD_LEN,
+            size,
+        ) {
+            return Err(LogError::invalid(path, format!("{why} (the metadata index is damaged)")));
+        }
+        let raw = read_record_at(&mut file, index.offset, limit, size)
+            .map_err(|e| LogError::io("read", path, e))?
+            .map_err(|why| {
+                LogError::invalid(path, format!("the metadata index entry for {:?} is damaged: {why}", index.name))
+            })?;
+        if raw.opcode != op::METADATA || raw.bytes.len() as u64 != index.length {
+            return Err(LogError::invalid(
+                path,
+                format!(
+                    "the metadata index entry for {:?} at offset {} does not point at a metadata record of {} bytes",
+                    index.name, index.offset, index.length
+                ),
+            ));
+        }
+        if let Ok(Record::Metadata(m)) = parse_record(op::METADATA, raw.body()) {
             metadata.push((m.name, m.metadata));
         }
     }
@@ -298,7 +286,12 @@ pub fn info(path: impl AsRef<Path>) -> Result<LogInfo, LogError> {
 }
 
 /// The last `/exo/log` message, read from the last chunk that holds one.
-fn last_stats(file: &mut File, path: &Path, summary: &mcap::Summary, channel: u16) -> Result<Option<LogStats>, LogError> {
+fn last_stats(
+    file: &mut File,
+    path: &Path,
+    summary: &mcap::Summary,
+    channel: u16,
+) -> Result<Option<LogStats>, LogError> {
     let Some(index) = summary
         .chunk_indexes
         .iter()
@@ -307,20 +300,26 @@ fn last_stats(file: &mut File, path: &Path, summary: &mcap::Summary, channel: u1
     else {
         return Ok(None);
     };
-    let Some((op::CHUNK, body)) =
-        read_record_at(file, index.chunk_start_offset, index.chunk_length).map_err(|e| LogError::io("read", path, e))?
-    else {
-        return Err(LogError::invalid(
-            path,
-            format!("the chunk index points at offset {} where there is no chunk", index.chunk_start_offset),
-        ));
-    };
-    let Ok(Record::Chunk { header, data }) = mcap::parse_record(op::CHUNK, &body) else {
-        return Err(LogError::invalid(path, format!("the chunk at offset {} is damaged", index.chunk_start_offset)));
+    let size = file.metadata().map_err(|e| LogError::io("stat", path, e))?.len();
+    let offset = index.chunk_start_offset;
+    let raw = match read_record_at(file, offset, MAX_RECORD_LEN, size).map_err(|e| LogError::io("read", path, e))? {
+        Ok(raw) if raw.opcode == op::CHUNK && raw.bytes.len() as u64 == index.chunk_length => raw,
+        Ok(_) => {
+            return Err(LogError::invalid(
+                path,
+                format!(
+                    "the chunk index points at offset {offset} where there is no chunk of {} bytes",
+                    index.chunk_length
+                ),
+            ));
+        }
+        Err(why) => {
+            return Err(LogError::invalid(path, format!("the chunk index entry is damaged: {why}")));
+        }
     };
     let mut last = None;
-    for record in mcap::read::ChunkReader::new(header, &data).map_err(|e| LogError::mcap("opening a chunk", path, e))? {
-        if let Record::Message { header, data } = record.map_err(|e| LogError::mcap("reading a chunk", path, e))?
+    for record in chunk_records(&raw, offset).map_err(|why| LogError::invalid(path, why))? {
+        if let Record::Message { header, data } = record
             && header.channel_id == channel
         {
             last = Some(data.into_owned());
@@ -344,14 +343,57 @@ pub(crate) fn stats_from_json(data: &[u8]) -> Option<LogStats> {
     })
 }
 
-/// Describes a read error for a person: what it means and what to do.
-pub(crate) fn explain(e: &mcap::McapError) -> String {
-    match e {
-        mcap::McapError::UnexpectedEof => "truncated: the file ends in the middle of a record".to_owned(),
-        mcap::McapError::BadChunkCrc { .. } => format!("a chunk is corrupt ({e})"),
-        mcap::McapError::BadDataCrc { .. } | mcap::McapError::BadSummaryCrc { .. } => format!("corrupt ({e})"),
-        mcap::McapError::BadMagic => "bad magic bytes (the file is not an MCAP file, or its end is missing)".to_owned(),
-        _ => format!("unreadable ({e})"),
+
+/// What the linear pass of [`check`] has read so far.
+#[derive(Default)]
+struct Tally {
+    channels: BTreeMap<u16, (String, String)>,
+    counts: BTreeMap<u16, u64>,
+    messages: u64,
+    metadata: u64,
+    chunks_read: u64,
+    time_range: Option<(u64, u64)>,
+    problems: Vec<String>,
+    bad_json: u64,
+    footer_seen: bool,
+    data_end_seen: bool,
+}
+
+impl Tally {
+    fn record(&mut self, record: Result<Record<'_>, String>) {
+        match record {
+            Ok(Record::Channel(c)) => {
+                self.channels.insert(c.id, (c.topic, c.message_encoding));
+            }
+            Ok(Record::Message { header, data }) => {
+                self.messages += 1;
+                *self.counts.entry(header.channel_id).or_insert(0) += 1;
+                self.time_range = Some(match self.time_range {
+                    None => (header.log_time, header.log_time),
+                    Some((a, b)) => (a.min(header.log_time), b.max(header.log_time)),
+                });
+                match self.channels.get(&header.channel_id) {
+                    None => self
+                        .problems
+                        .push(format!("message {} refers to unknown channel {}", header.sequence, header.channel_id)),
+                    Some((topic, encoding)) if encoding == MESSAGE_ENCODING => {
+                        if let Err(e) = serde_json::from_slice::<serde::de::IgnoredAny>(&data) {
+                            self.bad_json += 1;
+                            if self.bad_json <= 5 {
+                                self.problems
+                                    .push(format!("{topic} message {} is not valid JSON: {e}", header.sequence));
+                            }
+                        }
+                    }
+                    Some(_) => {}
+                }
+            }
+            Ok(Record::Metadata(_)) => self.metadata += 1,
+            Ok(Record::DataEnd(_)) => self.data_end_seen = true,
+            Ok(Record::Footer(_)) => self.footer_seen = true,
+            Ok(_) => {}
+            Err(e) => self.problems.push(e),
+        }
     }
 }
 
@@ -372,69 +414,53 @@ pub fn check(path: impl AsRef<Path>) -> Result<CheckReport, LogError> {
             .with_validate_data_section_crc(true)
             .with_validate_summary_section_crc(true)
             .with_check_finishes_after_end_magic(true)
-            .with_record_length_limit(usize::try_from(size).unwrap_or(usize::MAX)),
+            .with_emit_chunks(true)
+            .with_record_length_limit(record_length_limit(size)),
     );
     let mut input = BufReader::with_capacity(1 << 16, &mut file);
-    let mut channels: BTreeMap<u16, (String, String)> = BTreeMap::new();
-    let mut counts: BTreeMap<u16, u64> = BTreeMap::new();
-    let mut messages = 0u64;
-    let mut time_range: Option<(u64, u64)> = None;
-    let mut problems = Vec::new();
-    let mut bad_json = 0u64;
-    let mut footer_seen = false;
-    let mut data_end_seen = false;
+    let mut t = Tally::default();
     while let Some(event) = reader.next_event() {
-        let event = match event {
-            Ok(event) => event,
-            Err(e) => {
-                let last = time_range.map_or("none".to_owned(), |(_, t)| crate::format_unix_ns(t));
-                return Err(LogError::Check {
-                    path: path.to_path_buf(),
-                    problems: vec![format!(
-                        "{} after reading {messages} messages (last log time {last}); `exo log recover` rebuilds a valid file from the complete chunks",
-                        explain(&e)
-                    )],
-                });
+        let fail = |t: &Tally, why: String| {
+            let last = t.time_range.map_or("none".to_owned(), |(_, l)| crate::format_unix_ns(l));
+            LogError::Check {
+                path: path.to_path_buf(),
+                problems: vec![format!(
+                    "{why} after reading {} messages (last log time {last}); `exo log recover` rebuilds a valid file from the complete chunks",
+                    t.messages
+                )],
             }
         };
+        let event = event.map_err(|e| fail(&t, explain(&e)))?;
         match event {
             LinearReadEvent::ReadRequest(n) => {
                 let read = read_up_to(&mut input, reader.insert(n)).map_err(|e| LogError::io("read", path, e))?;
                 reader.notify_read(read);
             }
-            LinearReadEvent::Record { opcode, data } => match mcap::parse_record(opcode, data) {
-                Ok(Record::Channel(c)) => {
-                    channels.insert(c.id, (c.topic, c.message_encoding));
+            LinearReadEvent::Record { opcode: op::CHUNK, data } => {
+                // Decoded here, its sizes bounded first, rather than by the reader.
+                let raw = RawRecord::chunk(data);
+                t.chunks_read += 1;
+                let records = chunk_records(&raw, 0)
+                    .map_err(|why| fail(&t, format!("chunk {} of the data section: {why}", t.chunks_read)))?;
+                for record in records {
+                    t.record(Ok(record));
                 }
-                Ok(Record::Message { header, data }) => {
-                    messages += 1;
-                    *counts.entry(header.channel_id).or_insert(0) += 1;
-                    time_range = Some(match time_range {
-                        None => (header.log_time, header.log_time),
-                        Some((a, b)) => (a.min(header.log_time), b.max(header.log_time)),
-                    });
-                    match channels.get(&header.channel_id) {
-                        None => {
-                            problems.push(format!("message {} refers to unknown channel {}", header.sequence, header.channel_id))
-                        }
-                        Some((topic, encoding)) if encoding == MESSAGE_ENCODING => {
-                            if let Err(e) = serde_json::from_slice::<serde::de::IgnoredAny>(&data) {
-                                bad_json += 1;
-                                if bad_json <= 5 {
-                                    problems.push(format!("{topic} message {} is not valid JSON: {e}", header.sequence));
-                                }
-                            }
-                        }
-                        Some(_) => {}
-                    }
-                }
-                Ok(Record::DataEnd(_)) => data_end_seen = true,
-                Ok(Record::Footer(_)) => footer_seen = true,
-                Ok(_) => {}
-                Err(e) => problems.push(format!("a record (opcode {opcode:#04x}) does not parse: {e}")),
-            },
+            }
+            LinearReadEvent::Record { opcode, data } => t.record(parse_record(opcode, data)),
         }
     }
+    let Tally {
+        channels,
+        counts,
+        messages,
+        time_range,
+        mut problems,
+        bad_json,
+        footer_seen,
+        data_end_seen,
+        metadata,
+        chunks_read: t_chunks,
+    } = t;
     drop(input);
     if bad_json > 5 {
         problems.push(format!("{} more messages are not valid JSON", bad_json - 5));
@@ -460,7 +486,10 @@ pub fn check(path: impl AsRef<Path>) -> Result<CheckReport, LogError> {
             None => problems.push("the summary has no statistics record".to_owned()),
             Some(stats) => {
                 if stats.message_count != messages {
-                    problems.push(format!("the statistics count {} messages, the file holds {messages}", stats.message_count));
+                    problems.push(format!(
+                        "the statistics count {} messages, the file holds {messages}",
+                        stats.message_count
+                    ));
                 }
                 if stats.channel_message_counts != counts {
                     problems.push(format!(
@@ -485,24 +514,154 @@ pub fn check(path: impl AsRef<Path>) -> Result<CheckReport, LogError> {
                 }
             }
         }
+        if stats_mismatch(summary, channels.len(), metadata, t_chunks) {
+            problems.push(format!(
+                "the statistics count {} channels, {} metadata records and {} chunks; the file holds {}, {metadata} and {t_chunks}",
+                summary.stats.as_ref().map_or(0, |s| s.channel_count),
+                summary.stats.as_ref().map_or(0, |s| s.metadata_count),
+                summary.stats.as_ref().map_or(0, |s| s.chunk_count),
+                channels.len(),
+            ));
+        }
         for index in &summary.chunk_indexes {
-            let mut head = [0u8; 9];
-            let ok = file.seek(SeekFrom::Start(index.chunk_start_offset)).is_ok()
-                && read_up_to(&mut file, &mut head).is_ok_and(|n| n == head.len())
-                && head[0] == op::CHUNK
-                && u64::from_le_bytes([head[1], head[2], head[3], head[4], head[5], head[6], head[7], head[8]]).checked_add(9)
-                    == Some(index.chunk_length);
-            if !ok {
+            if let Err(why) = verify_chunk_index(&mut file, size, index) {
                 problems.push(format!(
-                    "the chunk index entry for offset {} does not point at a chunk of {} bytes",
-                    index.chunk_start_offset, index.chunk_length
+                    "the chunk index entry for offset {} does not match the data: {why}",
+                    index.chunk_start_offset
                 ));
             }
+        }
+        if let Err(why) = verify_summary_layout(&mut file, size) {
+            problems.push(why);
         }
         chunks = summary.chunk_indexes.len();
     }
     if !problems.is_empty() {
         return Err(LogError::Check { path: path.to_path_buf(), problems });
     }
-    Ok(CheckReport { path: path.to_path_buf(), file_size: size, messages, chunks, channels: channels.len(), time_range })
+    Ok(CheckReport {
+        path: path.to_path_buf(),
+        file_size: size,
+        messages,
+        chunks,
+        channels: channels.len(),
+        time_range,
+    })
+}
+
+/// Whether the statistics' channel, metadata or chunk counts differ from the data section's.
+fn stats_mismatch(summary: &mcap::Summary, channels: usize, metadata: u64, chunks: u64) -> bool {
+    summary.stats.as_ref().is_some_and(|s| {
+        s.channel_count as usize != channels
+            || u64::from(s.metadata_count) != metadata
+            || u64::from(s.chunk_count) != chunks
+    })
+}
+
+/// Checks that a chunk index entry describes the chunk record it points at.
+fn verify_chunk_index(file: &mut File, size: u64, index: &mcap::records::ChunkIndex) -> Result<(), String> {
+    let offset = index.chunk_start_offset;
+    let raw = read_record_at(file, offset, MAX_RECORD_LEN, size).map_err(|e| e.to_string())??;
+    if raw.opcode != op::CHUNK {
+        return Err(format!("a record of opcode {:#04x} is there, not a chunk", raw.opcode));
+    }
+    if raw.bytes.len() as u64 != index.chunk_length {
+        return Err(format!("the chunk is {} bytes, the index says {}", raw.bytes.len(), index.chunk_length));
+    }
+    let Ok(Record::Chunk { header, .. }) = parse_record(op::CHUNK, raw.body()) else {
+        return Err("the chunk header does not parse".to_owned());
+    };
+    if header.compression != index.compression
+        || header.compressed_size != index.compressed_size
+        || header.uncompressed_size != index.uncompressed_size
+        || (header.message_start_time, header.message_end_time) != (index.message_start_time, index.message_end_time)
+    {
+        return Err(format!(
+            "the chunk holds {:?}, {} compressed / {} uncompressed bytes, times {}..{}; the index says {:?}, {} / {}, {}..{}",
+            header.compression,
+            header.compressed_size,
+            header.uncompressed_size,
+            header.message_start_time,
+            header.message_end_time,
+            index.compression,
+            index.compressed_size,
+            index.uncompressed_size,
+            index.message_start_time,
+            index.message_end_time
+        ));
+    }
+    let end = offset.saturating_add(index.chunk_length);
+    for (channel, at) in &index.message_index_offsets {
+        let ok = *at >= end
+            && *at < end.saturating_add(index.message_index_length)
+            && read_record_at(file, *at, MAX_RECORD_LEN, size)
+                .is_ok_and(|r| r.is_ok_and(|r| r.opcode == op::MESSAGE_INDEX));
+        if !ok {
+            return Err(format!("the message index of channel {channel} is not at offset {at}"));
+        }
+    }
+    Ok(())
+}
+
+/// Checks the footer against the file: its summary start follows the data-end record, the
+/// summary section is a run of whole records ending at the footer, and its summary-offset
+/// start and every summary offset point at the groups they name.
+fn verify_summary_layout(file: &mut File, size: u64) -> Result<(), String> {
+    const FOOTER_LEN: u64 = 9 + 20;
+    let footer_at = size.checked_sub(FOOTER_LEN + 8).ok_or("the file is too short for a footer")?;
+    let raw = read_record_at(file, footer_at, 20, size)
+        .map_err(|e| e.to_string())?
+        .map_err(|why| format!("the footer is damaged: {why}"))?;
+    let Ok(Record::Footer(footer)) = parse_record(op::FOOTER, raw.body()) else {
+        return Err(format!("no footer record at offset {footer_at}"));
+    };
+    if footer.summary_start == 0 {
+        return if footer.summary_offset_start == 0 {
+            Ok(())
+        } else {
+            Err(format!("the footer has no summary but a summary offset start of {}", footer.summary_offset_start))
+        };
+    }
+    let start = footer.summary_start;
+    let data_end_ok = start >= 8 + 13
+        && start < footer_at
+        && read_record_at(file, start - 13, 4, size).is_ok_and(|r| r.is_ok_and(|r| r.opcode == op::DATA_END));
+    if !data_end_ok {
+        return Err(format!("the footer's summary start {start} does not follow the data-end record"));
+    }
+    // The summary section, record by record.
+    let mut records: BTreeMap<u64, (u8, Vec<u8>)> = BTreeMap::new();
+    let mut at = start;
+    while at < footer_at {
+        let raw = read_record_at(file, at, MAX_RECORD_LEN, footer_at)
+            .map_err(|e| e.to_string())?
+            .map_err(|why| format!("the summary section is damaged: {why}"))?;
+        let next = at + raw.bytes.len() as u64;
+        records.insert(at, (raw.opcode, raw.body().to_vec()));
+        at = next;
+    }
+    let offsets_start = footer.summary_offset_start;
+    if offsets_start != 0 {
+        if records.get(&offsets_start).is_none_or(|(opcode, _)| *opcode != op::SUMMARY_OFFSET) {
+            return Err(format!(
+                "the footer's summary offset start {offsets_start} does not point at a summary offset record"
+            ));
+        }
+        for (&at, (opcode, body)) in records.range(offsets_start..) {
+            let Ok(Record::SummaryOffset(o)) = parse_record(*opcode, body) else {
+                return Err(format!("the record at offset {at} in the summary offset section is not a summary offset"));
+            };
+            let group_end = o.group_start.saturating_add(o.group_length);
+            let whole = records.range(o.group_start..group_end).all(|(_, (op, _))| *op == o.group_opcode)
+                && records.get(&o.group_start).is_some_and(|(op, _)| *op == o.group_opcode)
+                && (records.contains_key(&group_end) || group_end == footer_at);
+            if !whole {
+                return Err(format!(
+                    "the summary offset at {at} does not point at a group of opcode {:#04x} records ({}..{group_end})",
+                    o.group_opcode, o.group_start
+                ));
+            }
+        }
+    }
+    Ok(())
 }

@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use serde::de::{Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
@@ -223,15 +223,15 @@ fn matches(topic: &str, name: &str) -> bool {
     topic == name || topic.trim_start_matches('/') == name || topic.rsplit('/').next() == Some(name)
 }
 
-fn messages(path: &Path) -> Result<mcap::io::MessageReader<BufReader<File>>, LogError> {
-    let file = File::open(path).map_err(|e| LogError::io("open", path, e))?;
-    Ok(mcap::io::MessageReader::new(BufReader::with_capacity(1 << 16, file)))
+fn messages(path: &Path) -> Result<crate::limits::Messages, LogError> {
+    let (file, size) = crate::limits::open_log(path)?;
+    Ok(crate::limits::Messages::new(file, size))
 }
 
-fn read_error(path: &Path, e: mcap::McapError) -> LogError {
+fn read_error(path: &Path, e: String) -> LogError {
     LogError::invalid(
         path,
-        format!("{}; if the log was cut off mid-write, run `exo log recover` first", crate::check::explain(&e)),
+        format!("{e}; if the log was cut off mid-write, run `exo log recover` first"),
     )
 }
 
@@ -240,7 +240,7 @@ fn read_error(path: &Path, e: mcap::McapError) -> LogError {
 /// Reads the file twice: once for the columns, once for the rows.
 pub fn export_csv(input: impl AsRef<Path>, dir: Option<&Path>, only: &[String]) -> Result<CsvReport, LogError> {
     let input = input.as_ref();
-    crate::check::require_magic(&mut File::open(input).map_err(|e| LogError::io("open", input, e))?, input)?;
+    crate::check::require_magic(&mut crate::limits::open_log(input)?.0, input)?;
     let dir = dir.map_or_else(|| default_csv_dir(input), Path::to_path_buf);
 
     // Pass 1: channels and their shapes.

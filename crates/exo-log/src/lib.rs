@@ -40,6 +40,7 @@ mod check;
 mod csv;
 pub mod demo;
 
+mod limits;
 mod logger;
 mod read;
 mod recover;
@@ -50,11 +51,14 @@ use std::path::{Path, PathBuf};
 pub use check::{ChannelInfo, CheckReport, LogInfo, check, info};
 pub use csv::{CsvFile, CsvReport, default_csv_dir, export_csv};
 pub use exo_record::{EVENT_MESSAGE_LEN, EventKind, EventRecord};
+pub use limits::{
+    MAX_CHUNK_UNCOMPRESSED_LEN, MAX_COMPRESSION_RATIO, MAX_LOG_FILE_LEN, MAX_RECORD_LEN, MIN_RATIO_CHECKED_LEN,
+};
 pub use logger::Logger;
 pub use read::TickReader;
 #[cfg(any(test, feature = "test-support"))]
 pub use read::copy_without_channel;
-pub use recover::{RecoverReport, default_recovered_path, recover};
+pub use recover::{MAX_DAMAGE_NOTES, RecoverReport, default_recovered_path, recover};
 pub use writer::{Compression, LogOptions, LogSummary, LogWriter, MAX_QUEUE_CAPACITY};
 
 /// What went wrong while writing or reading a log.

@@ -1,12 +1,12 @@
 //! Reading the ticks of a log back into [`TickRecord`]s.
 
-use std::fs::File;
-use std::io::{BufReader, Seek, SeekFrom};
+use std::io::{Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
 use crate::LogError;
+use crate::limits::{Messages, open_log};
 use crate::channels::{
     AXES, JOINT_NAMES_KEY, NON_FINITE_CHANNEL, NON_FINITE_KEY, OPTIONAL_TICK_CHANNELS, Readings, SENSORS, START_KEY,
     TICK_CHANNELS, WRENCH_PARTS, logged_len, tick_field,
@@ -36,7 +36,7 @@ struct Partial {
 /// skipped and reported by [`Self::incomplete_tail`].
 pub struct TickReader {
     path: PathBuf,
-    messages: mcap::io::MessageReader<BufReader<File>>,
+    messages: Messages,
     /// Bits of [`TICK_CHANNELS`] the log has: a tick is complete when all of them are seen.
     complete: u16,
     current: Option<Partial>,
@@ -56,8 +56,7 @@ impl TickReader {
     /// every exo log has.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref();
-        let mut file = File::open(path).map_err(|e| LogError::io("open", path, e))?;
-        let size = file.metadata().map_err(|e| LogError::io("stat", path, e))?.len();
+        let (mut file, size) = open_log(path)?;
         require_magic(&mut file, path)?;
         let summary = read_summary(&mut file, size)
             .map_err(|e| LogError::invalid(path, format!("cannot read the summary section ({e}); `exo log recover` rebuilds it")))?
@@ -82,7 +81,7 @@ impl TickReader {
         file.seek(SeekFrom::Start(0)).map_err(|e| LogError::io("seek in", path, e))?;
         Ok(Self {
             path: path.to_path_buf(),
-            messages: mcap::io::MessageReader::new(BufReader::new(file)),
+            messages: Messages::new(file, size),
             complete,
             current: None,
             incomplete_tail: None,
@@ -109,7 +108,8 @@ impl TickReader {
                 }
                 return Ok(None);
             };
-            let message = message.map_err(|e| LogError::mcap("reading messages", &self.path, e))?;
+            let message =
+                message.map_err(|e| LogError::invalid(&self.path, format!("cannot read the messages: {e}")))?;
             let Some(index) = TICK_CHANNELS.iter().position(|c| c.topic == message.channel.topic) else {
                 continue;
             };
@@ -375,7 +375,7 @@ fn decode_field(f: &Field, v: &Value, joint_names: Option<&str>, r: &mut TickRec
 #[allow(clippy::panic, clippy::unwrap_used)]
 pub fn copy_without_channel(from: &Path, to: &Path, topic: &str) {
     let bytes = std::fs::read(from).unwrap();
-    let mut out = mcap::Writer::new(std::io::BufWriter::new(File::create(to).unwrap())).unwrap();
+    let mut out = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(to).unwrap())).unwrap();
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         if message.channel.topic != topic {

@@ -2,22 +2,25 @@
 //!
 //! The writer only ever appends whole chunks (see [`crate::LogOptions::flush_interval`]), so a
 //! crash leaves the header, schemas, channels, metadata and complete chunks, followed by part
-//! of one record. Recovery reads records in order and keeps every one that is complete and,
-//! for chunks, whose CRC matches; it stops at the first record that is cut off or damaged and
-//! writes what it kept to a new file with a summary, indexes and footer.
+//! of one record. Recovery reads records in order, every length bounded by the bytes left and
+//! by [`crate::MAX_RECORD_LEN`], and keeps every record that is complete and parses and every
+//! chunk whose sizes are sane and whose CRC matches. A damaged record or chunk is skipped: the
+//! reader resynchronises on the next valid record (a chunk that decodes and matches its CRC, a
+//! metadata, schema or channel record that parses, or the data-end record) and keeps going.
+//! What it kept goes to a new file with a summary, indexes and footer.
 
 use std::collections::BTreeMap;
 use std::fmt;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use mcap::records::{MessageHeader, Metadata, Record};
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::records::{MessageHeader, Metadata, Record, op};
 
 use crate::LogError;
 use crate::channels::{LOG_STATS, LogStats, RECOVERY_METADATA};
-use crate::check::{explain, require_magic, stats_from_json};
+use crate::check::{require_magic, stats_from_json};
+use crate::limits::{MAX_RECORD_LEN, bad_length, chunk_records, open_log, parse_record, read_record_at, read_up_to};
 
 /// What [`recover`] kept.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -47,7 +50,17 @@ pub struct RecoverReport {
     pub stopped: Option<String>,
     /// The writer's last statistics found in the kept messages (dropped records).
     pub last_stats: Option<LogStats>,
+    /// Damaged chunks skipped.
+    pub chunks_skipped: u64,
+    /// Bytes of the input skipped as damaged (not counting a cut-off tail).
+    pub bytes_skipped: u64,
+    /// What was skipped and why, one line per damaged region (at most
+    /// [`MAX_DAMAGE_NOTES`], then a count).
+    pub damage: Vec<String>,
 }
+
+/// The most damaged regions [`RecoverReport::damage`] describes one by one.
+pub const MAX_DAMAGE_NOTES: usize = 20;
 
 impl fmt::Display for RecoverReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -70,6 +83,14 @@ impl fmt::Display for RecoverReport {
                 last.saturating_sub(first) as f64 * 1e-9
             )?,
             None => writeln!(f, "time      no messages")?,
+        }
+        writeln!(
+            f,
+            "chunks    {} kept, {} damaged and skipped ({} bytes)",
+            self.chunks, self.chunks_skipped, self.bytes_skipped
+        )?;
+        for note in &self.damage {
+            writeln!(f, "skipped   {note}")?;
         }
         if let Some(s) = self.last_stats {
             writeln!(f, "records   {} dropped by the queue before the last kept statistics", s.dropped_records)?;
@@ -103,7 +124,8 @@ enum Kept {
 }
 
 /// Rebuilds a valid log at `output` from `input`, cut off mid-write or damaged: keeps every
-/// complete record up to the first one that is cut off or fails its CRC, and writes them with a
+/// complete record and every intact chunk, skipping damaged ones (see the module's
+/// documentation), and writes them with a
 /// new summary and footer (and an `exo.recovery` metadata record saying what happened).
 /// Refuses to overwrite an existing `output`.
 pub fn recover(input: impl AsRef<Path>, output: impl AsRef<Path>) -> Result<RecoverReport, LogError> {
@@ -118,114 +140,99 @@ pub fn recover(input: impl AsRef<Path>, output: impl AsRef<Path>) -> Result<Reco
 }
 
 fn recover_into(input: &Path, output: &Path) -> Result<RecoverReport, LogError> {
-    let mut file = File::open(input).map_err(|e| LogError::io("open", input, e))?;
-    let input_size = file.metadata().map_err(|e| LogError::io("stat", input, e))?.len();
+    let (mut file, input_size) = open_log(input)?;
     require_magic(&mut file, input)?;
     if output.exists() {
         return Err(LogError::invalid(output, "already exists; remove it or choose another output with -o"));
     }
 
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_skip_end_magic(true)
-            .with_emit_chunks(true)
-            .with_record_length_limit(usize::try_from(input_size).unwrap_or(usize::MAX)),
-    );
-    let mut source = BufReader::with_capacity(1 << 16, file);
     let mut registry = Registry::default();
-    let mut kept: Vec<Kept> = Vec::new();
     let mut profile = String::new();
     let mut bytes_kept = mcap::MAGIC.len() as u64;
     let mut chunks = 0u64;
+    let mut scan = Scan::default();
     let mut had_data_end = false;
     let mut stopped = None;
 
     // Records are written as soon as the record holding them is known to be complete.
-    let out_file = File::create(output).map_err(|e| LogError::io("create", output, e))?;
+    let out_file = crate::writer::create_exclusive(output).map_err(|e| LogError::io("create", output, e))?;
     let out_sync = out_file.try_clone().map_err(|e| LogError::io("open a second handle to", output, e))?;
     let mut writer = Output::new(out_file, output)?;
+    let read_err = |e| LogError::io("read", input, e);
 
-    loop {
-        let Some(event) = reader.next_event() else { break };
-        match event {
-            Err(e) => {
-                stopped = Some(format!(
-                    "{} at byte {bytes_kept}; {} bytes after it dropped",
-                    explain(&e),
-                    input_size.saturating_sub(bytes_kept)
-                ));
-                break;
-            }
-            Ok(LinearReadEvent::ReadRequest(n)) => {
-                let read = read_some(&mut source, reader.insert(n)).map_err(|e| LogError::io("read", input, e))?;
-                reader.notify_read(read);
-            }
-            Ok(LinearReadEvent::Record { opcode, data }) => {
-                let record_len = 9 + data.len() as u64;
-                let record = match mcap::parse_record(opcode, data) {
-                    Ok(record) => record,
-                    Err(e) => {
-                        stopped = Some(format!("the record at byte {bytes_kept} (opcode {opcode:#04x}) does not parse: {e}"));
-                        break;
-                    }
-                };
-                match record {
-                    Record::Header(h) => {
-                        profile = h.profile;
-                        writer.set_profile(&profile);
-                    }
-                    Record::Chunk { header, data } => {
-                        // Read the whole chunk first: a chunk that fails its CRC is dropped whole.
-                        let mut inner = Vec::new();
-                        let mut failure = None;
-                        match mcap::read::ChunkReader::new(header, &data) {
-                            Err(e) => failure = Some(e),
-                            Ok(chunk) => {
-                                for record in chunk {
-                                    match record {
-                                        Ok(r) => inner.push(r),
-                                        Err(e) => {
-                                            failure = Some(e);
-                                            break;
-                                        }
-                                    }
-                                }
-                            }
-                        }
-                        if let Some(e) = failure {
-                            stopped = Some(format!(
-                                "the chunk at byte {bytes_kept} is unreadable ({}); it and the {} bytes after it dropped",
-                                explain(&e),
-                                input_size.saturating_sub(bytes_kept + record_len)
-                            ));
-                            break;
-                        }
-                        for r in inner {
-                            if let Some(k) = keep(r, &mut registry, &mut stopped) {
-                                kept.push(k);
-                            }
-                        }
-                        chunks += 1;
-                    }
-                    Record::DataEnd(_) => {
-                        had_data_end = true;
-                        bytes_kept += record_len;
-                        break;
-                    }
-                    other => {
-                        if let Some(k) = keep(other, &mut registry, &mut stopped) {
-                            kept.push(k);
-                        }
-                    }
+    let mut at = mcap::MAGIC.len() as u64;
+    while at < input_size {
+        let raw = match read_record_at(&mut file, at, MAX_RECORD_LEN, input_size).map_err(read_err)? {
+            Ok(raw) => raw,
+            Err(why) => match resync(&mut file, at + 1, input_size).map_err(read_err)? {
+                Some(next) => {
+                    scan.damaged(format!("{why}; bytes {at}..{next} skipped"), next - at);
+                    at = next;
+                    continue;
                 }
-                if stopped.is_some() {
+                None => {
+                    stopped = Some(format!(
+                        "{why}: the file is cut off or damaged there; {} bytes after it dropped",
+                        input_size - at
+                    ));
                     break;
                 }
-                bytes_kept += record_len;
-                for k in kept.drain(..) {
-                    writer.write(k, &registry)?;
+            },
+        };
+        let len = raw.bytes.len() as u64;
+        let mut kept = Vec::new();
+        let damaged = match raw.opcode {
+            op::CHUNK => match chunk_records(&raw, at) {
+                Ok(records) => {
+                    for r in records {
+                        kept.extend(keep(r, &mut registry, &mut scan));
+                    }
+                    chunks += 1;
+                    None
+                }
+                Err(why) => {
+                    scan.chunks_skipped += 1;
+                    Some(why)
+                }
+            },
+            op::DATA_END => {
+                had_data_end = true;
+                bytes_kept += len;
+                break;
+            }
+            opcode if (op::HEADER..=op::DATA_END).contains(&opcode) => match parse_record(opcode, raw.body()) {
+                Ok(Record::Header(h)) => {
+                    profile = h.profile;
+                    writer.set_profile(&profile);
+                    None
+                }
+                Ok(record) => {
+                    kept.extend(keep(record, &mut registry, &mut scan));
+                    None
+                }
+                Err(e) => Some(format!("the record at offset {at}: {e}")),
+            },
+            opcode => Some(format!("the record at offset {at} has an unknown opcode {opcode:#04x}")),
+        };
+        if let Some(why) = damaged {
+            // The record's own length may be what is damaged: look for the next valid record
+            // from the byte after its start.
+            match resync(&mut file, at + 1, input_size).map_err(read_err)? {
+                Some(next) => {
+                    scan.damaged(format!("{why}; bytes {at}..{next} skipped"), next - at);
+                    at = next;
+                    continue;
+                }
+                None => {
+                    stopped = Some(format!("{why}; it and the {} bytes after it dropped", input_size - at));
+                    break;
                 }
             }
+        }
+        bytes_kept += len;
+        at += len;
+        for k in kept {
+            writer.write(k, &registry)?;
         }
     }
     if stopped.is_none() && !had_data_end {
@@ -245,24 +252,91 @@ fn recover_into(input: &Path, output: &Path) -> Result<RecoverReport, LogError> 
         had_data_end,
         stopped,
         last_stats: writer.last_stats,
+        chunks_skipped: scan.chunks_skipped,
+        bytes_skipped: scan.bytes_skipped,
+        damage: scan.notes(),
     };
     writer.finish(&report, &profile)?;
     out_sync.sync_all().map_err(|e| LogError::io("fsync", output, e))?;
     Ok(report)
 }
 
-fn read_some(source: &mut impl std::io::Read, buf: &mut [u8]) -> std::io::Result<usize> {
-    loop {
-        match source.read(buf) {
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            other => return other,
+/// Damage met while reading the input.
+#[derive(Default)]
+struct Scan {
+    chunks_skipped: u64,
+    bytes_skipped: u64,
+    notes: Vec<String>,
+    more: u64,
+}
+
+impl Scan {
+    fn damaged(&mut self, note: String, bytes: u64) {
+        self.bytes_skipped += bytes;
+        if self.notes.len() < MAX_DAMAGE_NOTES {
+            self.notes.push(note);
+        } else {
+            self.more += 1;
         }
+    }
+
+    fn notes(&self) -> Vec<String> {
+        let mut notes = self.notes.clone();
+        if self.more > 0 {
+            notes.push(format!("and {} more damaged regions", self.more));
+        }
+        notes
     }
 }
 
+/// The offset of the next valid record at or after `from`: a chunk that decodes and matches
+/// its CRC, a metadata, schema or channel record that parses, or the data-end record.
+fn resync(file: &mut File, from: u64, size: u64) -> std::io::Result<Option<u64>> {
+    const WINDOW: usize = 1 << 20;
+    let mut window = vec![0u8; WINDOW + 9];
+    let mut base = from;
+    while base.saturating_add(9) <= size {
+        file.seek(SeekFrom::Start(base))?;
+        let n = read_up_to(file, &mut window)?;
+        if n < 9 {
+            break;
+        }
+        for i in 0..=(n - 9).min(WINDOW - 1) {
+            let opcode = window[i];
+            if !matches!(opcode, op::CHUNK | op::DATA_END | op::METADATA | op::SCHEMA | op::CHANNEL) {
+                continue;
+            }
+            let mut len_bytes = [0u8; 8];
+            len_bytes.copy_from_slice(&window[i + 1..i + 9]);
+            let len = u64::from_le_bytes(len_bytes);
+            let at = base + i as u64;
+            let plausible = match opcode {
+                op::DATA_END => len == 4,
+                op::CHUNK => len >= 40,
+                _ => true,
+            };
+            if !plausible || bad_length("record", at, len, MAX_RECORD_LEN, size).is_some() {
+                continue;
+            }
+            let Ok(raw) = read_record_at(file, at, MAX_RECORD_LEN, size)? else {
+                continue;
+            };
+            let valid = match opcode {
+                op::CHUNK => chunk_records(&raw, at).is_ok(),
+                _ => parse_record(opcode, raw.body()).is_ok(),
+            };
+            if valid {
+                return Ok(Some(at));
+            }
+        }
+        base += WINDOW as u64;
+    }
+    Ok(None)
+}
+
 /// Registers schemas and channels; returns what is to be written. A message on an unknown
-/// channel stops recovery (`stopped`).
-fn keep(record: Record<'_>, registry: &mut Registry, stopped: &mut Option<String>) -> Option<Kept> {
+/// channel is dropped (and noted).
+fn keep(record: Record<'_>, registry: &mut Registry, scan: &mut Scan) -> Option<Kept> {
     match record {
         Record::Schema { header, data } => {
             registry.schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
@@ -275,7 +349,13 @@ fn keep(record: Record<'_>, registry: &mut Registry, stopped: &mut Option<String
         }
         Record::Message { header, data } => {
             if !registry.channels.contains_key(&header.channel_id) {
-                *stopped = Some(format!("a message refers to channel {} which was never defined", header.channel_id));
+                scan.damaged(
+                    format!(
+                        "message {} refers to channel {} which was never defined; dropped",
+                        header.sequence, header.channel_id
+                    ),
+                    0,
+                );
                 return None;
             }
             Some(Kept::Message(header, data.into_owned()))
@@ -330,7 +410,8 @@ impl Output {
     /// The MCAP writer, created on first use so the input's header profile carries over.
     fn mcap(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, LogError> {
         if self.mcap.is_none() {
-            let file = self.pending.take().ok_or_else(|| LogError::Thread("recovery output already closed".to_owned()))?;
+            let file =
+                self.pending.take().ok_or_else(|| LogError::Thread("recovery output already closed".to_owned()))?;
             let writer = mcap::WriteOptions::new()
                 .profile(self.profile.clone())
                 .library(concat!("exo-runtime/", env!("CARGO_PKG_VERSION"), " recover"))
@@ -404,6 +485,8 @@ impl Output {
             ("bytes_kept".to_owned(), report.bytes_kept.to_string()),
             ("messages".to_owned(), report.messages.to_string()),
             ("chunks".to_owned(), report.chunks.to_string()),
+            ("chunks_skipped".to_owned(), report.chunks_skipped.to_string()),
+            ("bytes_skipped".to_owned(), report.bytes_skipped.to_string()),
             ("stopped".to_owned(), report.stopped.clone().unwrap_or_else(|| "end of file".to_owned())),
         ]);
         if let Some((_, last)) = report.time_range {

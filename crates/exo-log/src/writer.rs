@@ -62,7 +62,7 @@ pub struct LogOptions {
     /// How long the writer sleeps when the queue is empty. Default 5 ms.
     pub poll_interval: Duration,
     /// Largest uncompressed chunk, bytes; a chunk closes early when it reaches this. Default
-    /// 8 MiB.
+    /// 8 MiB, at most half of [`crate::MAX_RECORD_LEN`] (32 MiB) so every chunk stays readable.
     pub chunk_size: u64,
     /// Chunk compression. Default zstd.
     pub compression: Compression,
@@ -118,8 +118,9 @@ impl LogOptions {
         if self.poll_interval < Duration::from_micros(100) || self.poll_interval > self.flush_interval {
             return Err(bad("poll_interval", ms(self.poll_interval), "must be within 0.0001 s..=flush_interval"));
         }
-        if !(4096..=(256 << 20)).contains(&self.chunk_size) {
-            return Err(bad("chunk_size", self.chunk_size, "must be within 4096..=268435456 bytes"));
+        // At most half of MAX_RECORD_LEN, so that every chunk stays readable.
+        if !(4096..=(crate::MAX_RECORD_LEN / 2)).contains(&self.chunk_size) {
+            return Err(bad("chunk_size", self.chunk_size, "must be within 4096..=33554432 bytes"));
         }
         if self.joint_names.len() > MAX_JOINTS {
             return Err(bad("joint_names", self.joint_names.len(), format!("at most {MAX_JOINTS} joints")));
@@ -167,25 +168,41 @@ pub struct LogSummary {
     pub start_unix_ns: u64,
     /// `time_ns` of the first and last record written.
     pub time_range_ns: Option<(u64, u64)>,
+    /// The file actually written: the path asked for, or a new name next to it if that
+    /// existed (see [`LogWriter::create`]); for a sink, its name.
+    pub path: PathBuf,
 }
 
 /// Owns the writer thread of a log. [`Self::finish`] drains the queue, closes the file with
 /// its summary and returns what was written; dropping it does the same and discards errors.
 #[derive(Debug)]
 pub struct LogWriter {
+    path: PathBuf,
     shared: Arc<Shared>,
     handle: Option<JoinHandle<Result<LogSummary, LogError>>>,
 }
 
 impl LogWriter {
-    /// Creates `path` (replacing it), writes the header, schemas, channels and session metadata,
+    /// Creates a new log at `path`, writes the header, schemas, channels and session metadata,
     /// and starts the writer thread. Returns the real-time handle and the writer.
+    ///
+    /// Never replaces or truncates a file: the log is created exclusively (mode `0640`, a
+    /// symlink at `path` is not followed). If `path` exists (say the log of a crashed session
+    /// that `exo log recover` has yet to read), the log gets a new name with the UTC time
+    /// before the extension (`exo-session.mcap` becomes `exo-session-20261216T215959Z.mcap`,
+    /// then `-2`, `-3`... if that exists too) and the existing file is left as it was.
+    /// [`Self::path`] and [`LogSummary::path`] say which file was written.
     pub fn create(path: impl AsRef<Path>, options: &LogOptions) -> Result<(Logger, LogWriter), LogError> {
-        let path = path.as_ref();
+        let asked = path.as_ref();
         options.validate()?;
-        let file = File::create(path).map_err(|e| LogError::io("create", path, e))?;
-        let sync = file.try_clone().map_err(|e| LogError::io("open a second handle to", path, e))?;
-        Self::start(file, Some(sync), path, options)
+        let (file, path) = create_new_log(asked, now_unix_ns())?;
+        let sync = file.try_clone().map_err(|e| LogError::io("open a second handle to", &path, e))?;
+        Self::start(file, Some(sync), &path, options)
+    }
+
+    /// The file being written (for a sink, its name).
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     /// Like [`Self::create`], writing to any seekable sink (`name` is used in messages only).
@@ -211,7 +228,7 @@ impl LogWriter {
             .name("exo-log-writer".to_owned())
             .spawn(move || session.run())
             .map_err(|e| LogError::Thread(format!("cannot spawn: {e}")))?;
-        Ok((Logger::new(Arc::clone(&shared)), LogWriter { shared, handle: Some(handle) }))
+        Ok((Logger::new(Arc::clone(&shared)), LogWriter { path: path.to_path_buf(), shared, handle: Some(handle) }))
     }
 
     /// Another real-time handle on the same queue.
@@ -244,6 +261,62 @@ impl Drop for LogWriter {
         if self.handle.is_some() {
             let _ = self.stop_and_join();
         }
+    }
+}
+
+/// Creates `path` for writing, exclusively: fails if anything (a file, a symlink, dangling or
+/// not) is there, never follows a symlink, mode `0640` on Unix.
+pub(crate) fn create_exclusive(path: &Path) -> std::io::Result<File> {
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        options.mode(0o640).custom_flags(libc::O_NOFOLLOW | libc::O_CLOEXEC);
+    }
+    options.open(path)
+}
+
+/// `path` with `-<UTC time>` (and `-N` from 2 on) before its extension.
+fn dated_name(path: &Path, unix_ns: u64, n: u32) -> PathBuf {
+    let iso = crate::format_unix_ns(unix_ns);
+    // 2026-12-16T21:59:59.123456789Z -> 20261216T215959Z
+    let stamp: String = iso.split('.').next().unwrap_or_default().chars().filter(|c| *c != '-' && *c != ':').collect();
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let suffix = if n <= 1 { String::new() } else { format!("-{n}") };
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}-{stamp}Z{suffix}.{}", ext.to_string_lossy()),
+        None => format!("{stem}-{stamp}Z{suffix}"),
+    };
+    path.with_file_name(name)
+}
+
+/// Creates a new log at `path`, or at a dated name next to it if `path` exists.
+fn create_new_log(path: &Path, unix_ns: u64) -> Result<(File, PathBuf), LogError> {
+    let mut candidate = path.to_path_buf();
+    for n in 0..1000u32 {
+        if n > 0 {
+            candidate = dated_name(path, unix_ns, n);
+        }
+        match create_exclusive(&candidate) {
+            Ok(file) => return Ok((file, candidate)),
+            // EEXIST; ELOOP is what O_NOFOLLOW returns for a symlink at the path.
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists || is_symlink_refusal(&e) => {}
+            Err(e) => return Err(LogError::io("create", &candidate, e)),
+        }
+    }
+    Err(LogError::invalid(path, "exists, and so do 1000 dated names next to it; remove old logs"))
+}
+
+fn is_symlink_refusal(e: &std::io::Error) -> bool {
+    #[cfg(unix)]
+    {
+        e.raw_os_error() == Some(libc::ELOOP)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = e;
+        false
     }
 }
 
@@ -533,6 +606,7 @@ impl<W: Write + Seek> OpenLog<W> {
             chunks: summary.chunk_indexes.len() as u64,
             start_unix_ns: self.start_unix_ns,
             time_range_ns: self.time_range_ns,
+            path: self.path.clone(),
         })
     }
 }

@@ -1,5 +1,5 @@
 //! Crash safety of the MCAP log: a file cut at any byte is recovered to exactly the messages of
-//! its complete chunks, in order, as a valid MCAP; a damaged chunk ends recovery there; and a
+//! its complete chunks, in order, as a valid MCAP; a damaged chunk is skipped and every other one kept; and a
 //! writer process killed with SIGKILL mid-run loses at most about one second of records.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -69,7 +69,10 @@ fn a_file_cut_at_any_byte_recovers_exactly_its_complete_chunks() {
         let expected: usize = chunks.iter().filter(|(end, _)| *end <= cut).map(|c| c.1).sum();
         assert_eq!(report.messages as usize, expected, "cut at {cut}: {report}");
         // Cut in the summary section: the data section is whole; before it: why it stopped.
-        assert!(report.bytes_kept <= cut && (report.stopped.is_some() != report.had_data_end), "cut at {cut}: {report}");
+        assert!(
+            report.bytes_kept <= cut && (report.stopped.is_some() != report.had_data_end),
+            "cut at {cut}: {report}"
+        );
         exo_log::check(&out).unwrap_or_else(|e| panic!("recovered file of the cut at {cut} is invalid: {e}"));
         let got = messages(&out);
         assert_eq!(got[..], reference[..expected], "cut at {cut}: not the first {expected} messages");
@@ -89,35 +92,42 @@ fn a_file_cut_at_any_byte_recovers_exactly_its_complete_chunks() {
     // Cut inside the magic: not an MCAP file.
     let tiny = dir.path().join("tiny.mcap");
     std::fs::write(&tiny, &bytes[..5]).unwrap();
-    assert!(exo_log::recover(&tiny, dir.path().join("tiny.recovered.mcap")).unwrap_err().to_string().contains("not an MCAP file"));
+    assert!(
+        exo_log::recover(&tiny, dir.path().join("tiny.recovered.mcap"))
+            .unwrap_err()
+            .to_string()
+            .contains("not an MCAP file")
+    );
 }
 
 #[test]
-fn a_damaged_chunk_ends_recovery_there() {
+fn recover_salvages_every_intact_chunk_of_a_bit_flipped_log() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("damaged.mcap");
     write_log(&path, 300, Duration::from_millis(250));
     let mut bytes = std::fs::read(&path).unwrap();
-    let reference = messages(&path);
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
     let mut indexes = summary.chunk_indexes.clone();
     indexes.sort_by_key(|c| c.chunk_start_offset);
-    let victim = &indexes[indexes.len() / 2];
-    let before: usize = indexes
+    let victim = indexes[indexes.len() / 2].clone();
+    // Every message but the victim chunk's, in file order.
+    let expected: Vec<(String, u64, Vec<u8>)> = indexes
         .iter()
-        .filter(|c| c.chunk_start_offset < victim.chunk_start_offset)
-        .map(|c| summary.stream_chunk(&bytes, c).unwrap().count())
-        .sum();
+        .filter(|c| c.chunk_start_offset != victim.chunk_start_offset)
+        .flat_map(|c| summary.stream_chunk(&bytes, c).unwrap().map(|m| m.unwrap()))
+        .map(|m| (m.channel.topic.clone(), m.log_time, m.data.into_owned()))
+        .collect();
     bytes[(victim.chunk_start_offset + victim.chunk_length - 10) as usize] ^= 0xff;
     let bad = dir.path().join("flipped.mcap");
     std::fs::write(&bad, &bytes).unwrap();
     let out = dir.path().join("flipped.recovered.mcap");
     let report = exo_log::recover(&bad, &out).unwrap();
-    assert_eq!(report.messages as usize, before, "{report}");
-    let reason = report.stopped.clone().unwrap();
-    assert!(reason.contains(&format!("the chunk at byte {}", victim.chunk_start_offset)), "{reason}");
+    assert_eq!(report.chunks_skipped, 1, "{report}");
+    assert_eq!(report.chunks as usize, indexes.len() - 1, "{report}");
+    assert!(report.had_data_end, "{report}");
+    assert!(report.damage[0].contains(&format!("the chunk at offset {}", victim.chunk_start_offset)), "{report}");
     exo_log::check(&out).unwrap();
-    assert_eq!(messages(&out)[..], reference[..before]);
+    assert_eq!(messages(&out)[..], expected[..]);
 }
 
 /// Kills the child on the way out, whatever happens in the test.
@@ -172,7 +182,9 @@ fn sigkill_mid_run_loses_at_most_about_a_second() {
     let mut last_reported = None;
     for line in BufReader::new(stdout).lines() {
         let line = line.unwrap();
-        let Some(rest) = line.strip_prefix("pushed ") else { continue };
+        let Some(rest) = line.strip_prefix("pushed ") else {
+            continue;
+        };
         let (tick, time_ns) = rest.split_once(' ').unwrap();
         let (tick, time_ns): (u64, u64) = (tick.parse().unwrap(), time_ns.parse().unwrap());
         last_reported = Some((tick, time_ns));

@@ -184,6 +184,8 @@ code_enum! {
         SensorLost = 6 => "sensor_lost",
         /// The control loop overran its period.
         Overrun = 7 => "overrun",
+        /// The session log stopped being written (disk full, I/O error, file-size limit).
+        LogLost = 8 => "log_lost",
     }
 }
 

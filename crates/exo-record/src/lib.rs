@@ -232,6 +232,8 @@ pub mod fault {
     pub const SENSOR_LOST: u32 = FaultBit::SensorLost.mask();
     /// The control loop overran its period.
     pub const OVERRUN: u32 = FaultBit::Overrun.mask();
+    /// The session log stopped being written.
+    pub const LOG_LOST: u32 = FaultBit::LogLost.mask();
 
     /// Names of bits without a [`FaultBit`].
     const UNNAMED: [&str; 32] = [
@@ -438,7 +440,8 @@ mod tests {
                 "actuator",
                 "emergency_stop",
                 "sensor_lost",
-                "overrun"
+                "overrun",
+                "log_lost"
             ]
         );
     }
@@ -454,6 +457,7 @@ mod tests {
             fault::EMERGENCY_STOP,
             fault::SENSOR_LOST,
             fault::OVERRUN,
+            fault::LOG_LOST,
         ];
         for (i, (bit, mask)) in FaultBit::ALL.iter().zip(consts).enumerate() {
             assert_eq!((bit.mask(), mask), (1 << i, 1 << i));
@@ -462,7 +466,7 @@ mod tests {
         let names: Vec<&str> = fault::names(fault::SOLVER | fault::EMERGENCY_STOP | (1 << 20) | (1 << 31)).collect();
         assert_eq!(names, ["solver", "emergency_stop", "bit_20", "bit_31"]);
         assert_eq!(fault::names(0).count(), 0);
-        assert_eq!((fault::bit_name(7), fault::bit_name(8), fault::bit_name(40)), ("overrun", "bit_8", "bit_out_of_range"));
+        assert_eq!((fault::bit_name(8), fault::bit_name(9), fault::bit_name(40)), ("log_lost", "bit_9", "bit_out_of_range"));
     }
 
     #[test]

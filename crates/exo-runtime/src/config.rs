@@ -37,6 +37,8 @@ pub const DEFAULT_CONFIG: &str = include_str!("../../../config/default.toml");
 pub const DEFAULT_GPR_MODEL_PATH: &str = "../models/s1-default.gpr.json";
 /// The bundled GPR model (`models/s1-default.gpr.json`, trained by `exo-train` on simulated S1).
 pub const DEFAULT_GPR_MODEL: &str = include_str!("../../../models/s1-default.gpr.json");
+/// Largest configuration file read, bytes (a device's file is a few kB).
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 /// Largest queue of the log writer a configuration may ask for.
 pub const MAX_LOG_QUEUE: u32 = exo_log::MAX_QUEUE_CAPACITY as u32;
 
@@ -52,6 +54,15 @@ pub enum ConfigError {
         /// The OS error.
         #[source]
         source: std::io::Error,
+    },
+    /// The path is not a regular file (a FIFO, a device, a directory), or one larger than
+    /// [`MAX_CONFIG_BYTES`]: refused before it is read.
+    #[error("config {}: {reason}", path.display())]
+    NotAConfigFile {
+        /// The path.
+        path: PathBuf,
+        /// What it is instead.
+        reason: String,
     },
     /// Not TOML, an unknown key, a missing key, a value of the wrong type or outside its closed
     /// set (`key` is the dotted path where serde stopped; toml's message names the line).
@@ -106,6 +117,46 @@ pub enum ConfigError {
         /// Why, and what to use instead.
         reason: String,
     },
+}
+
+/// The text of the configuration file at `path`: refused unless it is a regular file of at
+/// most [`MAX_CONFIG_BYTES`] (a FIFO would block start-up, `/dev/zero` would never end); read
+/// through a bound, so a file that grows while it is read is refused too.
+pub fn read_config_text(path: &Path) -> Result<String, ConfigError> {
+    use std::io::Read;
+    let refuse = |reason: String| ConfigError::NotAConfigFile { path: path.to_path_buf(), reason };
+    let read_error = |source| ConfigError::Read { path: path.to_path_buf(), source };
+    let meta = std::fs::metadata(path).map_err(read_error)?;
+    if !meta.is_file() {
+        return Err(refuse(format!("not a regular file ({})", file_kind(&meta.file_type()))));
+    }
+    if meta.len() > MAX_CONFIG_BYTES {
+        return Err(refuse(format!("{} bytes, more than the {MAX_CONFIG_BYTES} a configuration may have", meta.len())));
+    }
+    let mut text = String::new();
+    std::fs::File::open(path).map_err(read_error)?.take(MAX_CONFIG_BYTES + 1).read_to_string(&mut text).map_err(read_error)?;
+    if text.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(refuse(format!("grew beyond the {MAX_CONFIG_BYTES} bytes a configuration may have while it was read")));
+    }
+    Ok(text)
+}
+
+/// What a non-regular file is, in words.
+fn file_kind(t: &std::fs::FileType) -> &'static str {
+    use std::os::unix::fs::FileTypeExt;
+    if t.is_dir() {
+        "a directory"
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_char_device() {
+        "a character device"
+    } else if t.is_block_device() {
+        "a block device"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a file"
+    }
 }
 
 fn range(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
@@ -394,11 +445,31 @@ pub struct LoggingConfig {
     pub queue_capacity: u32,
     /// Longest time between flushes, s. Default 1.
     pub flush_period_s: f64,
+    /// What a log writer that fails (disk full, I/O error) does to the session. Default `fault`.
+    pub on_log_failure: LogFailurePolicy,
+}
+
+/// What happens when the session log stops being written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LogFailurePolicy {
+    /// A fault: assistance ramps to pretension and the motor turns off (a session without its
+    /// record is not one a lab can use, and its faults would go unseen).
+    #[default]
+    Fault,
+    /// Keep assisting, with a warning on stderr and in the summary.
+    Continue,
 }
 
 impl Default for LoggingConfig {
     fn default() -> Self {
-        Self { enabled: true, path: "exo-session.mcap".to_owned(), queue_capacity: 4096, flush_period_s: 1.0 }
+        Self {
+            enabled: true,
+            path: "exo-session.mcap".to_owned(),
+            queue_capacity: 4096,
+            flush_period_s: 1.0,
+            on_log_failure: LogFailurePolicy::Fault,
+        }
     }
 }
 
@@ -412,11 +483,14 @@ pub struct IpcConfig {
     pub device: Option<String>,
     /// Service name prefix (`<prefix>/<device>/state`, `.../command`). Default `exo`.
     pub prefix: String,
+    /// Whether an IPC reset may end an emergency stop; by default an emergency stop is latched
+    /// until a reset at the device. Default false.
+    pub reset_after_estop: bool,
 }
 
 impl Default for IpcConfig {
     fn default() -> Self {
-        Self { enabled: false, device: None, prefix: exo_ipc::DEFAULT_PREFIX.to_owned() }
+        Self { enabled: false, device: None, prefix: exo_ipc::DEFAULT_PREFIX.to_owned(), reset_after_estop: false }
     }
 }
 
@@ -426,10 +500,10 @@ impl Config {
         Self::from_toml_str(DEFAULT_CONFIG, Path::new("config"))
     }
 
-    /// Reads and validates `path`.
+    /// Reads and validates `path`: a regular file of at most [`MAX_CONFIG_BYTES`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        let text = read_config_text(path)?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Self::from_toml_str(&text, &base)
     }
@@ -541,6 +615,10 @@ impl Config {
         }
         range("calibration.settle_s", self.calibration.settle_s, 0.0, 0.5)?;
         open_range("calibration.seconds", self.calibration.seconds, 0.0, 10.0)?;
+        open_range("calibration.reset_max_knee_deg", self.calibration.reset_max_knee_deg, 0.0, 45.0)?;
+        open_range("calibration.reset_max_thigh_deg", self.calibration.reset_max_thigh_deg, 0.0, 45.0)?;
+        open_range("calibration.reset_max_knee_rate_deg_s", self.calibration.reset_max_knee_rate_deg_s, 0.0, 180.0)?;
+        range("calibration.reset_min_shoe_load_n", self.calibration.reset_min_shoe_load_n, 0.0, 500.0)?;
         let l = &self.limits;
         open_range("limits.f_min", l.f_min, 0.0, 100.0)?;
         if !(l.f_max.is_finite() && l.f_max > l.f_min && l.f_max <= 500.0) {
@@ -623,6 +701,7 @@ impl Config {
         let r = &self.realtime;
         int_range("realtime.control_priority", i64::from(r.control_priority), 1, 99)?;
         int_range("realtime.force_priority", i64::from(r.force_priority), 1, 99)?;
+        int_range("realtime.max_consecutive_overruns", i64::from(r.max_consecutive_overruns), 1, 1000)?;
         for (key, cpu) in [("realtime.control_cpu", r.control_cpu), ("realtime.force_cpu", r.force_cpu)] {
             if let Some(cpu) = cpu {
                 int_range(key, i64::from(cpu), 0, 1023)?;

@@ -2,7 +2,10 @@
 //! [`TickOutput`] (F_ref, motor enable, velocity feedforward) and the 1 kHz force loop
 //! publishes its latest load-cell and drive readings, its fault bits and the plant's energy
 //! meter, each through a sequence lock made of atomics. Neither side ever blocks, allocates or
-//! waits for the other: a reader that races a writer retries the few loads, a writer never
+//! waits for the other: a reader that races a writer retries the few loads, at most
+//! [`MAX_READ_ATTEMPTS`] times (a writer pre-empted mid-write by a higher-priority reader on
+//! the same CPU would otherwise keep it spinning for ever), then reports nothing and the caller
+//! keeps its last reading, which ages into a stale one the checks act on; a writer never
 //! waits. The same link joins the loops when they run on two threads
 //! ([`crate::runner`], real-time pace) and when one thread steps them in lock-step, so both
 //! executors run the same code. No equation of its own.
@@ -14,6 +17,9 @@ use exo_hal::{ActuatorState, FaultFlags};
 
 use crate::checks::{Reading, error_of_status, status_code};
 use crate::tick::TickOutput;
+
+/// Reads of a sequence lock tried before giving up on a writer that does not finish.
+pub const MAX_READ_ATTEMPTS: u32 = 64;
 
 /// `N` words written by one thread and read by any: a sequence lock of atomics (the sequence
 /// is odd while a write is in progress; a read that saw it change retries).
@@ -39,17 +45,19 @@ impl<const N: usize> SeqWords<N> {
         self.seq.store(s.wrapping_add(2), Ordering::Release);
     }
 
-    /// The words and the sequence number of the write they come from.
-    fn read(&self) -> ([u64; N], u64) {
-        loop {
+    /// The words and the sequence number of the write they come from; `None` when every one of
+    /// [`MAX_READ_ATTEMPTS`] reads raced a write.
+    fn read(&self) -> Option<([u64; N], u64)> {
+        for _ in 0..MAX_READ_ATTEMPTS {
             let before = self.seq.load(Ordering::Acquire);
             let words = core::array::from_fn(|i| self.words[i].load(Ordering::Relaxed));
             fence(Ordering::Acquire);
             if before.is_multiple_of(2) && self.seq.load(Ordering::Relaxed) == before {
-                return (words, before);
+                return Some((words, before));
             }
             core::hint::spin_loop();
         }
+        None
     }
 }
 
@@ -98,16 +106,16 @@ impl LoopLink {
         self.output.write([o.force_ref.to_bits(), u64::from(o.motor_enabled), o.velocity_ff.to_bits()]);
     }
 
-    /// Force side: the latest output of the tick.
-    pub fn output(&self) -> TickOutput {
-        self.output_and_sequence().0
+    /// Force side: the latest output of the tick (`None`: the read kept racing a write).
+    pub fn output(&self) -> Option<TickOutput> {
+        self.output_and_sequence().map(|(o, _)| o)
     }
 
     /// Force side: the latest output and a number that changes with every publication (the
-    /// force loop's watchdog on the control tick).
-    pub fn output_and_sequence(&self) -> (TickOutput, u64) {
-        let ([f, enabled, v], seq) = self.output.read();
-        (TickOutput { force_ref: f64::from_bits(f), motor_enabled: enabled != 0, velocity_ff: f64::from_bits(v) }, seq)
+    /// force loop's watchdog on the control tick); `None`: the read kept racing a write.
+    pub fn output_and_sequence(&self) -> Option<(TickOutput, u64)> {
+        let ([f, enabled, v], seq) = self.output.read()?;
+        Some((TickOutput { force_ref: f64::from_bits(f), motor_enabled: enabled != 0, velocity_ff: f64::from_bits(v) }, seq))
     }
 
     /// Force side: this step's readings.
@@ -127,18 +135,18 @@ impl LoopLink {
         ]);
     }
 
-    /// Control side: the force loop's latest readings.
-    pub fn readings(&self) -> ForceReadings {
-        let (w, _) = self.readings.read();
+    /// Control side: the force loop's latest readings (`None`: the read kept racing a write).
+    pub fn readings(&self) -> Option<ForceReadings> {
+        let (w, _) = self.readings.read()?;
         let flags = FaultFlags::from_bits((w[6] >> 16) as u16).unwrap_or(FaultFlags::DRIVE);
-        ForceReadings {
+        Some(ForceReadings {
             load_cell: Reading { value: f64::from_bits(w[0]), timestamp: Duration::from_nanos(w[1]), error: error_of_status(w[6] as u8) },
             actuator: Reading {
                 value: ActuatorState { position: f64::from_bits(w[2]), velocity: f64::from_bits(w[3]), current: f64::from_bits(w[4]), faults: flags },
                 timestamp: Duration::from_nanos(w[5]),
                 error: error_of_status((w[6] >> 8) as u8),
             },
-        }
+        })
     }
 
     /// Force side: reports fault bits (accumulated until the next tick takes them).
@@ -193,10 +201,10 @@ mod tests {
     #[test]
     fn outputs_and_readings_round_trip_bit_for_bit() {
         let link = LoopLink::new(TickOutput { force_ref: 5.0, motor_enabled: false, velocity_ff: 0.0 });
-        assert_eq!(link.output(), TickOutput { force_ref: 5.0, motor_enabled: false, velocity_ff: 0.0 });
+        assert_eq!(link.output(), Some(TickOutput { force_ref: 5.0, motor_enabled: false, velocity_ff: 0.0 }));
         let o = TickOutput { force_ref: 123.456_789, motor_enabled: true, velocity_ff: -1e-300 };
         link.publish_output(&o);
-        assert_eq!(link.output(), o);
+        assert_eq!(link.output(), Some(o));
         let r = ForceReadings {
             load_cell: Reading { value: f64::NAN, timestamp: Duration::from_nanos(17), error: Some(exo_hal::ErrorKind::Disconnected) },
             actuator: Reading {
@@ -206,7 +214,7 @@ mod tests {
             },
         };
         link.publish_readings(&r);
-        let back = link.readings();
+        let back = link.readings().unwrap();
         assert!(back.load_cell.value.is_nan());
         assert_eq!((back.load_cell.timestamp, back.load_cell.error), (r.load_cell.timestamp, Some(exo_hal::ErrorKind::Disconnected)));
         assert_eq!(back.actuator, r.actuator);
@@ -237,11 +245,27 @@ mod tests {
         };
         let mut reads = 0u64;
         while !link.quit_requested() || reads < 1000 {
-            let o = link.output();
+            let Some(o) = link.output() else { continue };
             assert_eq!(o.velocity_ff, -o.force_ref, "torn read {o:?}");
             assert_eq!(o.motor_enabled, (o.force_ref as u64) % 2 == 1, "torn read {o:?}");
             reads += 1;
         }
         writer.join().unwrap();
+    }
+
+    #[test]
+    fn the_loop_link_does_not_spin_without_bound_on_a_stalled_writer() {
+        // A writer pre-empted mid-write (sequence odd) never finishes while the reader spins:
+        // the read gives up after MAX_READ_ATTEMPTS instead of spinning for ever.
+        let link = LoopLink::new(TickOutput { force_ref: 5.0, motor_enabled: false, velocity_ff: 0.0 });
+        link.output.seq.fetch_add(1, Ordering::AcqRel);
+        link.readings.seq.fetch_add(1, Ordering::AcqRel);
+        let started = std::time::Instant::now();
+        assert_eq!(link.output(), None);
+        assert_eq!(link.readings(), None);
+        assert!(started.elapsed() < Duration::from_millis(100), "{:?}", started.elapsed());
+        // The writer finishes: readable again.
+        link.output.seq.fetch_add(1, Ordering::AcqRel);
+        assert!(link.output().is_some());
     }
 }

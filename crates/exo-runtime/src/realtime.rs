@@ -23,11 +23,60 @@ pub struct RealtimeSettings {
     pub control_cpu: Option<u32>,
     /// CPU of the force thread; absent: any. Default none.
     pub force_cpu: Option<u32>,
+    /// This many control ticks in a row that overran their period are a fault (the supervisor
+    /// ramps to pretension), in [1, 1000]. Default 5.
+    pub max_consecutive_overruns: u32,
 }
 
 impl Default for RealtimeSettings {
     fn default() -> Self {
-        Self { sched_fifo: true, control_priority: 80, force_priority: 90, lock_memory: true, control_cpu: None, force_cpu: None }
+        Self {
+            sched_fifo: true,
+            control_priority: 80,
+            force_priority: 90,
+            lock_memory: true,
+            control_cpu: None,
+            force_cpu: None,
+            max_consecutive_overruns: 5,
+        }
+    }
+}
+
+impl RealtimeSettings {
+    /// Whether SCHED_FIFO is asked for and can be used safely: only with the two loops pinned
+    /// to two distinct CPUs (two SCHED_FIFO threads free to share one CPU can starve each
+    /// other). With `why`, the reason it falls back to normal scheduling.
+    pub fn fifo_allowed(&self) -> Result<bool, String> {
+        if !self.sched_fifo {
+            return Ok(false);
+        }
+        match (self.control_cpu, self.force_cpu) {
+            (Some(c), Some(f)) if c != f => Ok(true),
+            _ => Err("SCHED_FIFO needs the two loops on two distinct CPUs (realtime.control_cpu, realtime.force_cpu): \
+                      running both with normal scheduling"
+                .to_owned()),
+        }
+    }
+}
+
+/// Counts control ticks that overran in a row; a run of `max` is a fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OverrunWatch {
+    max: u32,
+    run: u32,
+}
+
+impl OverrunWatch {
+    /// A watch that faults on `max` consecutive overruns (at least 1).
+    pub fn new(max: u32) -> Self {
+        Self { max: max.max(1), run: 0 }
+    }
+
+    /// Notes one tick (`overran`: it ended after its period, or periods were skipped before
+    /// it); true when the run of overruns reaches the limit (and on every tick it lasts).
+    pub fn note(&mut self, overran: bool) -> bool {
+        self.run = if overran { self.run.saturating_add(1) } else { 0 };
+        self.run >= self.max
     }
 }
 
@@ -39,8 +88,14 @@ extern "C" fn on_signal(_: libc::c_int) {
     SIGNALLED.store(true, Ordering::SeqCst);
 }
 
-/// Installs the SIGINT and SIGTERM handlers (idempotent).
+/// Installs the SIGINT and SIGTERM handlers (idempotent), and ignores SIGXFSZ: a log that
+/// reaches the file-size limit must fail its write (which the session then acts on), not kill
+/// the controller with the motor in whatever state it was.
 pub fn install_signal_handlers() -> Result<(), String> {
+    // SAFETY: setting a signal's disposition to SIG_IGN touches no memory of ours.
+    if unsafe { libc::signal(libc::SIGXFSZ, libc::SIG_IGN) } == libc::SIG_ERR {
+        return Err(format!("signal(SIGXFSZ): {}", std::io::Error::last_os_error()));
+    }
     for sig in [libc::SIGINT, libc::SIGTERM] {
         // SAFETY: `sigaction` with a zeroed struct, an empty mask and a handler that only does
         // an atomic store (async-signal-safe); the struct outlives the call.
@@ -61,6 +116,35 @@ pub fn install_signal_handlers() -> Result<(), String> {
 /// Whether SIGINT or SIGTERM arrived.
 pub fn signalled() -> bool {
     SIGNALLED.load(Ordering::SeqCst)
+}
+
+/// Free space of a file system and whether this process may write to a directory on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FreeSpace {
+    /// Bytes available to this process.
+    pub bytes: u64,
+    /// Whether the directory is writable by this process.
+    pub writable: bool,
+}
+
+/// [`FreeSpace`] of the directory `dir`.
+pub fn free_space(dir: &std::path::Path) -> Result<FreeSpace, String> {
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).map_err(|_| "the path holds a NUL byte".to_owned())?;
+    // SAFETY: `path` is a NUL-terminated string that outlives both calls; `stats` is a plain
+    // struct the call fills in.
+    let (rc, stats, writable) = unsafe {
+        let mut stats: libc::statvfs = core::mem::zeroed();
+        let rc = libc::statvfs(path.as_ptr(), &mut stats);
+        (rc, stats, libc::access(path.as_ptr(), libc::W_OK) == 0)
+    };
+    if rc != 0 {
+        return Err(format!("statvfs: {}", std::io::Error::last_os_error()));
+    }
+    // The field types differ between targets (u32 on 32-bit ARM): widen on every one.
+    #[allow(clippy::useless_conversion)]
+    let bytes = u64::from(stats.f_bavail).saturating_mul(u64::from(stats.f_frsize));
+    Ok(FreeSpace { bytes, writable })
 }
 
 /// Locks the process's memory (current and future pages), so a page fault never stalls a loop.
@@ -142,10 +226,14 @@ pub fn apply(config: &RealtimeSettings, priority: u32, cpu: Option<u32>, lock: b
     {
         warnings.push(e);
     }
-    if config.sched_fifo
-        && let Err(e) = set_fifo_priority(priority)
-    {
-        warnings.push(e);
+    match config.fifo_allowed() {
+        Ok(true) => {
+            if let Err(e) = set_fifo_priority(priority) {
+                warnings.push(e);
+            }
+        }
+        Ok(false) => {}
+        Err(e) => warnings.push(e),
     }
     if let Some(cpu) = cpu
         && let Err(e) = set_affinity(cpu)
@@ -157,7 +245,27 @@ pub fn apply(config: &RealtimeSettings, priority: u32, cpu: Option<u32>, lock: b
 
 #[cfg(test)]
 mod tests {
-    use super::next_period;
+    #![allow(clippy::unwrap_used)]
+    use super::{OverrunWatch, RealtimeSettings, next_period};
+
+    #[test]
+    fn a_run_of_control_overruns_is_a_fault() {
+        let mut w = OverrunWatch::new(3);
+        assert_eq!([true, true, false, true, true].map(|o| w.note(o)), [false; 5], "interrupted runs are not a fault");
+        assert!(w.note(true), "the third in a row is");
+        assert!(w.note(true), "and it lasts while the run does");
+        assert!(!w.note(false));
+    }
+
+    #[test]
+    fn sched_fifo_without_two_distinct_cpus_falls_back_with_a_reason() {
+        let unpinned = RealtimeSettings::default();
+        assert!(unpinned.fifo_allowed().unwrap_err().contains("two distinct CPUs"));
+        let pinned = RealtimeSettings { control_cpu: Some(0), force_cpu: Some(1), ..RealtimeSettings::default() };
+        assert_eq!(pinned.fifo_allowed(), Ok(true));
+        let off = RealtimeSettings { sched_fifo: false, ..RealtimeSettings::default() };
+        assert_eq!(off.fifo_allowed(), Ok(false));
+    }
 
     #[test]
     fn a_late_period_runs_at_once_and_a_missed_one_is_skipped() {

@@ -25,7 +25,7 @@ use std::time::Instant;
 use exo_record::Law;
 use exo_sim::{Pace, Simulator, Truth};
 
-use crate::config::Config;
+use crate::config::{Config, LogFailurePolicy};
 
 use crate::sides::{ControllerError, SimControlSide, SimController, SimForceSide, load_gpr, step_plant};
 use crate::link::LoopLink;
@@ -151,6 +151,50 @@ pub struct Summary {
     pub realtime: bool,
 }
 
+/// How a session ended, as the device binary's exit code says it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SessionEnd {
+    /// It ran to its end (duration, fatigue stop) or was stopped in order: exit code 0.
+    Completed,
+    /// It ended in the fault state (the device made itself safe): exit code 3.
+    Faulted,
+    /// An emergency stop (SIGINT/SIGTERM or an IPC command) ended it: exit code 4.
+    EmergencyStopped,
+}
+
+impl SessionEnd {
+    /// The process exit code (2 is left for a session that could not start).
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Self::Completed => 0,
+            Self::Faulted => 3,
+            Self::EmergencyStopped => 4,
+        }
+    }
+
+    /// In words.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Completed => "completed",
+            Self::Faulted => "faulted",
+            Self::EmergencyStopped => "emergency stop",
+        }
+    }
+}
+
+impl Summary {
+    /// How the session ended.
+    pub fn end(&self) -> SessionEnd {
+        if self.faults & exo_record::fault::EMERGENCY_STOP != 0 {
+            SessionEnd::EmergencyStopped
+        } else if self.faults != 0 || self.final_state == SupervisorCode::Fault.name() {
+            SessionEnd::Faulted
+        } else {
+            SessionEnd::Completed
+        }
+    }
+}
+
 impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "exo-controller: {} with {} ({} pace)", self.scenario, self.law, if self.realtime { "real-time" } else { "as-fast-as-possible" })?;
@@ -178,6 +222,8 @@ impl fmt::Display for Summary {
             self.mean_solver_iterations, self.max_solver_iterations
         )?;
         writeln!(f, "  supervisor: {} (faults {:#x})", self.final_state, self.faults)?;
+        let end = self.end();
+        writeln!(f, "  session: {} (exit code {})", end.name(), end.exit_code())?;
         if let Some((path, log)) = &self.log {
             writeln!(f, "  log: {} ({} ticks, {} events, {} dropped)", path.display(), log.ticks_written, log.events_written, log.dropped_records)?;
         }
@@ -215,6 +261,32 @@ fn log_event(logger: Option<&Logger>, event: &EventRecord, wait: bool) {
     }
 }
 
+/// The log event of an IPC command and the controller's reply, formatted into the event's
+/// fixed buffer (no allocation): `ipc set-wr 0.6: accepted`, `ipc reset: refused: ...`.
+fn command_event(tick: u64, time_ns: u64, command: exo_ipc::Command, reply: &exo_ipc::Reply) -> EventRecord {
+    use core::fmt::Write;
+    use exo_ipc::{Command, Reply};
+    let kind = match reply {
+        Reply::Accepted => exo_record::EventKind::Command,
+        Reply::Refused(_) => exo_record::EventKind::CommandRefused,
+    };
+    let mut event = EventRecord::new(kind, tick, time_ns, "ipc ");
+    // Writing to an event cannot fail (a long text is cut).
+    let _ = match command {
+        Command::EmergencyStop => write!(event, "estop"),
+        Command::Reset => write!(event, "reset"),
+        Command::SetSuppression(w_r) => write!(event, "set-wr {w_r}"),
+        Command::SetLaw(Law::None) => write!(event, "set-law none"),
+        Command::SetLaw(Law::Constant { fraction }) => write!(event, "set-law constant {fraction}"),
+        Command::SetLaw(Law::Mfac) => write!(event, "set-law mfac"),
+    };
+    let _ = match reply {
+        Reply::Accepted => write!(event, ": accepted"),
+        Reply::Refused(r) => write!(event, ": refused: {r}"),
+    };
+    event
+}
+
 /// The bookkeeping around the ticks, shared by both executors.
 struct Bookkeeping<'a> {
     config: &'a Config,
@@ -236,6 +308,8 @@ struct Bookkeeping<'a> {
     overruns: u64,
     prev_state: SupervisorCode,
     prev_faults: u32,
+    /// When the log writer was found dead, s.
+    log_lost_at: Option<f64>,
     compute: Vec<f64>,
     wake: Vec<f64>,
     force_timing: Option<ForceTiming>,
@@ -247,8 +321,32 @@ impl Bookkeeping<'_> {
         if crate::realtime::signalled() {
             control.request(Request::EmergencyStop);
         }
+        // The log is part of the session: a writer that died (disk full, I/O error) is seen on
+        // the next tick.
+        if self.log_lost_at.is_none()
+            && let Some(logger) = self.logger.as_ref()
+            && !logger.is_writing()
+        {
+            self.log_lost_at = Some(t);
+            let then = match self.config.logging.on_log_failure {
+                LogFailurePolicy::Fault => "faulting the session (assistance ramps to pretension, the motor turns off)",
+                LogFailurePolicy::Continue => "ASSISTING ON WITHOUT A LOG (logging.on_log_failure = \"continue\")",
+            };
+            eprintln!("exo-controller: the session log stopped being written at {t:.2} s; {then}");
+        }
+        if self.log_lost_at.is_some() && self.config.logging.on_log_failure == LogFailurePolicy::Fault {
+            control.report_faults(exo_record::fault::LOG_LOST);
+        }
         if let Some(ipc) = self.ipc.as_mut() {
-            ipc.poll(|c| control.apply_command(c));
+            // Every command the controller handled, and its outcome, is an event of the log.
+            let logger = self.logger.as_ref();
+            let wait = !self.realtime;
+            let (tick, time_ns) = (control.record().tick, control.record().time_ns);
+            ipc.poll(|c| {
+                let reply = control.apply_command(c);
+                log_event(logger, &command_event(tick, time_ns, c, &reply), wait);
+                reply
+            });
         }
         if !self.stop_sent && t >= self.duration {
             control.request(Request::Stop);
@@ -343,6 +441,34 @@ struct ForceTiming {
     compute: Vec<f64>,
     wake: Vec<f64>,
     overruns: u64,
+}
+
+/// Least free space on the log's file system for a session to start, bytes (a session logs
+/// about 90 kB per simulated second).
+pub const MIN_FREE_LOG_SPACE: u64 = 64 << 20;
+
+/// Whether a session can log to `path`: not a directory, its directory exists and is writable,
+/// with at least [`MIN_FREE_LOG_SPACE`] free. (An existing file is fine: the log then gets a
+/// dated name.)
+pub fn check_log_path(path: &std::path::Path) -> Result<(), String> {
+    if path.is_dir() {
+        return Err(format!("log path {} is a directory", path.display()));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        return Err(format!("log directory {} does not exist", dir.display()));
+    }
+    let free = crate::realtime::free_space(&dir).map_err(|e| format!("log directory {}: {e}", dir.display()))?;
+    if !free.writable {
+        return Err(format!("log directory {} is not writable", dir.display()));
+    }
+    if free.bytes < MIN_FREE_LOG_SPACE {
+        return Err(format!("log directory {} has {} MiB free, less than the {} MiB a session needs", dir.display(), free.bytes >> 20, MIN_FREE_LOG_SPACE >> 20));
+    }
+    Ok(())
 }
 
 /// What a caller sees of each tick: its record and, in lock-step, the simulator's hidden truth
@@ -456,6 +582,7 @@ fn run_two_threads(
             .map_err(|_| ControllerError::Thread("cannot start the force-loop thread"))?;
         warnings.extend(crate::realtime::apply(&rt, rt.control_priority, rt.control_cpu, false));
         let period = u64::from(crate::tick::FORCE_STEPS_PER_TICK) * 1_000_000;
+        let mut overrun_watch = crate::realtime::OverrunWatch::new(rt.max_consecutive_overruns);
         let mut k: u64 = 0;
         loop {
             // Half a force period after the force step of the same millisecond.
@@ -470,6 +597,10 @@ fn run_two_threads(
             // run back to back on the same readings): overruns.
             let (next, skipped) = crate::realtime::next_period(k, t0 + 500_000, period, done);
             let overran = u64::from(done > deadline + period);
+            if overrun_watch.note(overran.max(skipped) > 0) {
+                // The next tick faults on it, as on the force loop's watchdog.
+                link.report_faults(exo_record::fault::OVERRUN);
+            }
             let wake = woke.saturating_sub(deadline) as f64 * 1e-9;
             let finished = session.after_tick(&mut control, wake, overran.max(skipped), link.force_overruns());
             observe(control.record(), None);
@@ -507,7 +638,11 @@ pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObs
     }
 
     let log_path = options.log_path.clone().unwrap_or_else(|| PathBuf::from(&config.logging.path));
-    let writer = if config.logging.enabled && !options.no_log {
+    let logging = config.logging.enabled && !options.no_log;
+    if logging {
+        check_log_path(&log_path).map_err(|reason| ControllerError::File { path: log_path.clone(), reason })?;
+    }
+    let writer = if logging {
         let joint_names = ctl.sim().model().joint_names().map(str::to_owned).collect();
         let mut meta = std::collections::BTreeMap::new();
         meta.insert("device".to_owned(), config.device.name.clone());
@@ -561,6 +696,7 @@ pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObs
         overruns: 0,
         prev_state: SupervisorCode::Startup,
         prev_faults: 0,
+        log_lost_at: None,
         compute: Vec::with_capacity(expected_ticks),
         wake: Vec::with_capacity(if realtime { expected_ticks } else { 0 }),
         force_timing: None,
@@ -579,7 +715,18 @@ pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObs
     };
     let truth = *sim.truth();
     let log = match writer {
-        Some((_, w)) => Some((log_path, w.finish()?)),
+        // A writer that failed does not cost the session its summary: its error is a warning.
+        Some((_, w)) => match w.finish() {
+            // The file actually written: a new, dated name when the configured one existed.
+            Ok(summary) => Some((summary.path.clone(), summary)),
+            Err(e) => {
+                warnings.push(format!(
+                    "the session log stopped being written{}: {e}",
+                    session.log_lost_at.map(|t| format!(" at {t:.2} s")).unwrap_or_default()
+                ));
+                None
+            }
+        },
         None => None,
     };
     if let Some(ipc) = session.ipc.take() {

@@ -27,8 +27,8 @@ use exo_sim::{SimActuator, SimClock, SimImu, SimLoadCell, SimWrenchSensor, Simul
 use crate::checks::{Reading, SensorFrame};
 use crate::config::{Config, LegSource};
 use crate::force_loop::ForceLoop;
-use crate::link::LoopLink;
-use crate::supervisor::{Request, ResetRefused};
+use crate::link::{ForceReadings, LoopLink};
+use crate::supervisor::{PostureProblem, Request, ResetRefused};
 use crate::tick::{ControlTick, FORCE_STEPS_PER_TICK, SettingRefused, TickOutput};
 
 /// Why a controller could not be built or run.
@@ -107,8 +107,8 @@ pub fn leg_model(config: &Config) -> Result<exo_core::model::LegModel, Controlle
 }
 
 /// Reads the control thread's sensors through the device traits; the load cell and the drive
-/// state are the force loop's latest readings from `link`.
-pub fn read_frame<C, I, W>(clock: &C, imus: &mut [I; 4], front: &mut W, rear: &mut W, link: &LoopLink) -> SensorFrame
+/// state are the force loop's latest readings, `force`.
+pub fn read_frame<C, I, W>(clock: &C, imus: &mut [I; 4], front: &mut W, rear: &mut W, force: &ForceReadings) -> SensorFrame
 where
     C: Clock,
     I: OrientationSensor,
@@ -129,7 +129,6 @@ where
     };
     frame.wrench_front = wrench(front);
     frame.wrench_rear = wrench(rear);
-    let force = link.readings();
     frame.load_cell = force.load_cell;
     frame.actuator = force.actuator;
     frame
@@ -145,6 +144,13 @@ pub struct ControlSide<C, I, W> {
     output: TickOutput,
     pending: Request,
     energy_at_tick: f64,
+    /// The force loop's last readings read off the link (kept when a read gives up: they age
+    /// into stale readings).
+    force_readings: ForceReadings,
+    /// Whether an IPC reset may end an emergency stop (else only one at the device).
+    reset_after_estop: bool,
+    /// Fault bits the executor reported for the next tick (a dead logger, ...).
+    reported_faults: u32,
 }
 
 impl<C, I, W> core::fmt::Debug for ControlSide<C, I, W> {
@@ -165,7 +171,22 @@ impl<C: Clock, I: OrientationSensor, W: WrenchSensor> ControlSide<C, I, W> {
             output: TickOutput { force_ref: f_min, motor_enabled: false, velocity_ff: 0.0 },
             pending: Request::None,
             energy_at_tick: 0.0,
+            force_readings: ForceReadings::default(),
+            reset_after_estop: false,
+            reported_faults: 0,
         }
+    }
+
+    /// Reports fault bits to the next tick, as the force loop does through the link (the
+    /// executor's own findings: a log writer that died).
+    pub fn report_faults(&mut self, bits: u32) {
+        self.reported_faults |= bits;
+    }
+
+    /// Lets an IPC reset end an emergency stop (`[ipc] reset_after_estop`); by default only a
+    /// reset at the device ([`ControlSide::request`]) does.
+    pub fn set_reset_after_estop(&mut self, allowed: bool) {
+        self.reset_after_estop = allowed;
     }
 
     /// One control tick: sensors in, F_ref out on `link` (published before any bookkeeping, so
@@ -173,8 +194,11 @@ impl<C: Clock, I: OrientationSensor, W: WrenchSensor> ControlSide<C, I, W> {
     /// Clarabel fallback aside).
     pub fn run(&mut self, link: &LoopLink) -> TickOutput {
         let started = Instant::now();
-        let frame = read_frame(&self.clock, &mut self.imus, &mut self.front, &mut self.rear, link);
-        let faults = link.take_faults();
+        if let Some(readings) = link.readings() {
+            self.force_readings = readings;
+        }
+        let frame = read_frame(&self.clock, &mut self.imus, &mut self.front, &mut self.rear, &self.force_readings);
+        let faults = link.take_faults() | core::mem::take(&mut self.reported_faults);
         let request = core::mem::take(&mut self.pending);
         self.output = self.tick.run_once(&frame, faults, request);
         link.publish_output(&self.output);
@@ -218,7 +242,19 @@ impl<C, I, W> ControlSide<C, I, W> {
         self.tick.supervisor().state()
     }
 
-    /// Asks for `request` on the next control tick (an emergency stop always wins).
+    /// Whether a reset sent over IPC would be taken: the tick's rules and the latch of an
+    /// emergency stop.
+    pub fn check_remote_reset(&self) -> Result<(), ResetRefused> {
+        self.tick.check_reset()?;
+        if !self.reset_after_estop && self.tick.record().faults & fault::EMERGENCY_STOP != 0 {
+            return Err(ResetRefused::EmergencyStopLatched);
+        }
+        Ok(())
+    }
+
+    /// Asks for `request` on the next control tick (an emergency stop always wins). This is the
+    /// device's own path (a local button, the signal handler, the end of a run): a reset asked
+    /// here ends even a latched emergency stop, once the wearer stands still and upright.
     pub fn request(&mut self, request: Request) {
         if self.pending != Request::EmergencyStop {
             self.pending = request;
@@ -232,7 +268,7 @@ impl<C, I, W> ControlSide<C, I, W> {
                 self.request(Request::EmergencyStop);
                 Reply::Accepted
             }
-            Command::Reset => match self.tick.check_reset() {
+            Command::Reset => match self.check_remote_reset() {
                 Ok(()) => {
                     self.request(Request::Reset);
                     Reply::Accepted
@@ -240,6 +276,8 @@ impl<C, I, W> ControlSide<C, I, W> {
                 Err(ResetRefused::FaultPresent(bits)) => Reply::Refused(Refusal::fault_present(bits)),
                 Err(ResetRefused::NotFaulted(_)) => Reply::Refused(Refusal::new(RefusalReason::NotInFault)),
                 Err(ResetRefused::StillRamping) => Reply::Refused(Refusal::new(RefusalReason::NotAllowedInState)),
+                Err(ResetRefused::EmergencyStopLatched) => Reply::Refused(Refusal::new(RefusalReason::EmergencyStopLatched)),
+                Err(ResetRefused::NotStandingStill(p)) => Reply::Refused(posture_refusal(&p)),
             },
             Command::SetSuppression(w_r) => match self.tick.set_w_r(w_r) {
                 Ok(()) => Reply::Accepted,
@@ -251,6 +289,18 @@ impl<C, I, W> ControlSide<C, I, W> {
             },
         }
     }
+}
+
+/// The wire refusal of a reset the wearer's posture forbids: what was out of bounds, and its
+/// bound.
+fn posture_refusal(p: &PostureProblem) -> Refusal {
+    let (value, upper) = match *p {
+        PostureProblem::KneeFlexed { deg, max } | PostureProblem::ThighTilted { deg, max } => (deg, max),
+        PostureProblem::Moving { deg_per_s, max } => (deg_per_s, max),
+        PostureProblem::ShoeUnloaded { newtons, min, .. } => (newtons, min),
+        PostureProblem::Unknown => (f64::NAN, f64::NAN),
+    };
+    Refusal { reason: RefusalReason::NotStandingStill, value, lower: 0.0, upper }
 }
 
 /// The parameter of a law command, as a refusal reports it.
@@ -286,6 +336,8 @@ pub struct ForceSide<C, L, A> {
     df_per_step: f64,
     last_sequence: u64,
     last_change: Duration,
+    /// The tick's last output read off the link (kept when a read gives up).
+    last_output: TickOutput,
     watchdog_force: Option<f64>,
 }
 
@@ -304,6 +356,7 @@ impl<C: Clock, L: LoadCell, A: TendonActuator> ForceSide<C, L, A> {
             df_per_step,
             last_sequence: u64::MAX,
             last_change,
+            last_output: TickOutput { force_ref: limits.f_min(), motor_enabled: false, velocity_ff: 0.0 },
             watchdog_force: None,
         }
     }
@@ -315,7 +368,9 @@ impl<C: Clock, L: LoadCell, A: TendonActuator> ForceSide<C, L, A> {
     ///   the drive then stays off until the tick itself disables the motor (its supervisor has
     ///   faulted on the report), so a resuming tick cannot jump the cable back up.
     fn guarded_output(&mut self, link: &LoopLink, now: Duration) -> TickOutput {
-        let (mut output, sequence) = link.output_and_sequence();
+        // A read that gave up counts as no new output (the watchdog's clock runs on).
+        let (mut output, sequence) = link.output_and_sequence().unwrap_or((self.last_output, self.last_sequence));
+        self.last_output = output;
         if sequence != self.last_sequence {
             self.last_sequence = sequence;
             self.last_change = now;
@@ -413,7 +468,8 @@ impl SimController {
         let limits = config.force_limits()?;
         let force = ForceLoop::new(&config.force_loop, &limits, config.checks.max_age())?;
         let d = sim.devices();
-        let control = ControlSide::new(tick, d.clock.clone(), d.imus, d.wrench_front, d.wrench_rear, limits.f_min());
+        let mut control = ControlSide::new(tick, d.clock.clone(), d.imus, d.wrench_front, d.wrench_rear, limits.f_min());
+        control.set_reset_after_estop(config.ipc.reset_after_estop);
         let force = ForceSide::new(force, d.clock, d.load_cell, d.actuator, &limits);
         let link = LoopLink::new(*control.output());
         link.publish_energy(sim.truth().actuator.supply_energy);
@@ -423,6 +479,11 @@ impl SimController {
     /// The simulator.
     pub fn sim(&self) -> &Simulator {
         &self.sim
+    }
+
+    /// The simulator, mutably (e.g. [`Simulator::request_stop`]: the subject stands up).
+    pub fn sim_mut(&mut self) -> &mut Simulator {
+        &mut self.sim
     }
 
     /// The control side.

@@ -74,8 +74,51 @@ impl Request {
     }
 }
 
+/// What keeps a reset from recalibrating: the IMUs are zeroed on the posture of the
+/// calibration, so the wearer must stand upright and still on both halves of the shoe.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum PostureProblem {
+    /// The knee is flexed (deg, and the most allowed).
+    #[error("the knee is flexed {deg:.0} deg (stand upright: at most {max:.0} deg)")]
+    KneeFlexed {
+        /// Flexion, deg.
+        deg: f64,
+        /// Allowed, deg.
+        max: f64,
+    },
+    /// The thigh leans from the vertical (deg, and the most allowed).
+    #[error("the thigh leans {deg:.0} deg from the vertical (at most {max:.0} deg)")]
+    ThighTilted {
+        /// Tilt, deg.
+        deg: f64,
+        /// Allowed, deg.
+        max: f64,
+    },
+    /// The knee moves (deg/s, and the most allowed).
+    #[error("the knee moves at {deg_per_s:.0} deg/s (stand still: at most {max:.0} deg/s)")]
+    Moving {
+        /// Knee flexion rate, deg/s.
+        deg_per_s: f64,
+        /// Allowed, deg/s.
+        max: f64,
+    },
+    /// A half of the shoe carries too little (N, and the least allowed).
+    #[error("the {sensor} carries {newtons:.0} N (stand on both feet: at least {min:.0} N)")]
+    ShoeUnloaded {
+        /// Which sensor.
+        sensor: &'static str,
+        /// Its vertical load, N.
+        newtons: f64,
+        /// Required, N.
+        min: f64,
+    },
+    /// The last tick did not sense the posture (a sensor is missing).
+    #[error("the posture is not known (a sensor did not answer on the last tick)")]
+    Unknown,
+}
+
 /// Why a reset was refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum ResetRefused {
     /// Nothing to reset.
     #[error("reset refused: the supervisor is {0:?}, not in fault or stopped")]
@@ -86,6 +129,13 @@ pub enum ResetRefused {
     /// The fault's ramp to pretension has not finished (the motor is still on).
     #[error("reset refused: the force is still ramping to pretension")]
     StillRamping,
+    /// The wearer is not standing still and upright, which the recalibration needs.
+    #[error("reset refused: {0}")]
+    NotStandingStill(PostureProblem),
+    /// An emergency stop is latched and this device resumes only on a confirmation at the
+    /// device (`[ipc] reset_after_estop = false`, the default).
+    #[error("reset refused: the emergency stop is latched; confirm the reset at the device")]
+    EmergencyStopLatched,
 }
 
 /// What the supervisor lets the tick do.

@@ -27,7 +27,7 @@ use exo_record::{FatigueModeCode, Law, MAX_HORIZON, MAX_JOINTS, SolverPathCode, 
 use nalgebra::Vector3;
 
 use crate::checks::{CheckSettings, SensorChecks, SensorFrame, status_code as status};
-use crate::supervisor::{Decision, Request, ResetRefused, Supervisor, SupervisorSettings};
+use crate::supervisor::{Decision, PostureProblem, Request, ResetRefused, Supervisor, SupervisorSettings};
 
 /// The control period, s (the paper's 100 Hz).
 pub const CONTROL_PERIOD: f64 = 0.01;
@@ -48,7 +48,8 @@ pub enum GprStd {
     MeanOnly,
 }
 
-/// `[calibration]`: the upright stance that zeroes the IMUs.
+/// `[calibration]`: the upright stance that zeroes the IMUs, and the posture a reset (which
+/// recalibrates) requires of the wearer.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CalibrationSettings {
@@ -56,12 +57,42 @@ pub struct CalibrationSettings {
     pub settle_s: f64,
     /// Upright standing averaged to zero the IMUs, s, in (0, 10]. Default 0.7.
     pub seconds: f64,
+    /// A reset is refused while the knee is flexed more than this, deg, in (0, 45]. Default 15.
+    pub reset_max_knee_deg: f64,
+    /// ... or the thigh leans more than this from the vertical, deg, in (0, 45]. Default 20.
+    pub reset_max_thigh_deg: f64,
+    /// ... or the knee moves faster than this, deg/s, in (0, 180]. Default 30.
+    pub reset_max_knee_rate_deg_s: f64,
+    /// ... or either half of the shoe carries less than this, N, in [0, 500]. Default 10 (a
+    /// standing wearer may put little on the forefoot; a lifted foot carries about 0).
+    pub reset_min_shoe_load_n: f64,
 }
 
 impl Default for CalibrationSettings {
     fn default() -> Self {
-        Self { settle_s: 0.2, seconds: 0.7 }
+        Self {
+            settle_s: 0.2,
+            seconds: 0.7,
+            reset_max_knee_deg: 15.0,
+            reset_max_thigh_deg: 20.0,
+            reset_max_knee_rate_deg_s: 30.0,
+            reset_min_shoe_load_n: 10.0,
+        }
     }
+}
+
+/// The wearer's posture as the last tick sensed it, for the reset's checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Posture {
+    /// Knee flexion, rad.
+    flexion: f64,
+    /// Angle between the thigh's long axis and the vertical, rad.
+    thigh_tilt: f64,
+    /// Knee flexion rate over the last tick, rad/s (NaN: no previous tick).
+    rate: f64,
+    /// Vertical load on the front and rear halves of the shoe, N: the ground's push along the
+    /// sensors' z axes (which point up, out of the sole).
+    loads: [f64; 2],
 }
 
 impl CalibrationSettings {
@@ -224,6 +255,8 @@ pub struct ControlTick {
     history_cap: usize,
     history_len: usize,
     calibration: Vec<[EulerYpr; 4]>,
+    calibration_settings: CalibrationSettings,
+    posture: Option<Posture>,
     settle_ticks: u32,
     calibrating_for: u32,
     calibrated: bool,
@@ -306,6 +339,8 @@ impl ControlTick {
             history_cap,
             history_len: 0,
             calibration: Vec::with_capacity(calibration_ticks as usize + 1),
+            calibration_settings: settings.calibration,
+            posture: None,
             settle_ticks,
             calibrating_for: 0,
             calibrated: false,
@@ -400,9 +435,41 @@ impl ControlTick {
         Ok(())
     }
 
-    /// Whether a reset would be accepted now.
+    /// Whether a reset would be accepted now: the supervisor's rules, then (once the IMUs have
+    /// been calibrated, since a reset recalibrates them) the wearer's posture.
     pub fn check_reset(&self) -> Result<(), ResetRefused> {
-        self.supervisor.check_reset(self.last_detected)
+        self.supervisor.check_reset(self.last_detected)?;
+        match self.posture_problem() {
+            Some(p) => Err(ResetRefused::NotStandingStill(p)),
+            None => Ok(()),
+        }
+    }
+
+    /// What about the last sensed posture forbids a recalibration (nothing before the first).
+    // `!(x <= max)`: a NaN must fail each test, which `x > max` would let through.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    fn posture_problem(&self) -> Option<PostureProblem> {
+        if !self.calibrated {
+            return None;
+        }
+        let c = &self.calibration_settings;
+        let Some(p) = self.posture else { return Some(PostureProblem::Unknown) };
+        let (knee, tilt, rate) = (p.flexion.abs().to_degrees(), p.thigh_tilt.to_degrees(), p.rate.abs().to_degrees());
+        if !(knee <= c.reset_max_knee_deg) {
+            return Some(PostureProblem::KneeFlexed { deg: knee, max: c.reset_max_knee_deg });
+        }
+        if !(tilt <= c.reset_max_thigh_deg) {
+            return Some(PostureProblem::ThighTilted { deg: tilt, max: c.reset_max_thigh_deg });
+        }
+        if !(rate <= c.reset_max_knee_rate_deg_s) {
+            return Some(PostureProblem::Moving { deg_per_s: rate, max: c.reset_max_knee_rate_deg_s });
+        }
+        for (sensor, load) in [("front FT sensor", p.loads[0]), ("rear FT sensor", p.loads[1])] {
+            if !(load >= c.reset_min_shoe_load_n) {
+                return Some(PostureProblem::ShoeUnloaded { sensor, newtons: load, min: c.reset_min_shoe_load_n });
+            }
+        }
+        None
     }
 
     fn push_history(&mut self, tau_kf: f64) {
@@ -418,6 +485,8 @@ impl ControlTick {
     /// One 100 Hz tick on `frame`, with the fault bits the force loop reported since the last
     /// tick and an outside `request`.
     pub fn run_once(&mut self, frame: &SensorFrame, force_loop_faults: u32, request: Request) -> TickOutput {
+        // A reset recalibrates the IMUs on the wearer's posture: not unless upright and still.
+        let request = if request == Request::Reset && self.posture_problem().is_some() { Request::None } else { request };
         if request == Request::Reset && self.supervisor.check_reset(0).is_ok() {
             // The jump and stuck detectors compare with the last accepted values; after a fault
             // those may be long gone (a slack cable, a moved knee): start them afresh, so a
@@ -464,10 +533,23 @@ impl ControlTick {
         let mut law_force = self.laws.limits.f_min();
         let mut knee_now: Option<KneeState> = None;
         let sensors_ok = detected & (fault::STALE_SENSOR | fault::IMPLAUSIBLE_SENSOR | fault::SENSOR_LOST) == 0;
+        let previous_flexion = self.posture.map(|p| p.flexion);
+        self.posture = None;
         if self.calibrated && sensors_ok {
             match self.sense(&readings, frame) {
                 Ok(knee) => {
                     knee_now = Some(knee);
+                    let g = self.record.gravity_base;
+                    let g_norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+                    // `max().min()`, not `clamp`: the workspace keeps to forms that cannot panic.
+                    #[allow(clippy::manual_clamp)]
+                    let posture = Posture {
+                        flexion: knee.flexion,
+                        thigh_tilt: (-g[2] / g_norm).max(-1.0).min(1.0).acos(),
+                        rate: previous_flexion.map_or(f64::NAN, |f| (knee.flexion - f) / CONTROL_PERIOD),
+                        loads: [frame.wrench_front.value[2], frame.wrench_rear.value[2]],
+                    };
+                    self.posture = Some(posture);
                     let (bits, force) = self.assist(&knee, f_prev);
                     detected |= bits;
                     law_force = force;

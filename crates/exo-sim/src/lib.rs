@@ -581,6 +581,7 @@ impl Simulator {
 /// The mass the worn device adds: the template's `knee_device` link (hardware: not scaled with
 /// the subject).
 fn device_link_mass(template_urdf: &str) -> Result<f64, SimError> {
+    exo_core::model::check_urdf_text(template_urdf).map_err(|e| subject::SubjectError::Template(e.to_string()))?;
     let robot = urdf_rs::read_from_string(template_urdf).map_err(|e| subject::SubjectError::Template(e.to_string()))?;
     robot
         .links

@@ -327,6 +327,7 @@ pub const DEVICE_LINK: &str = "knee_device";
 /// The subject's leg model from the template: scaled, and without the device's mass unless
 /// `device_worn`. Also returns the scale factor `lambda = H / H_template`.
 pub fn leg_model(template_urdf: &str, body: &SubjectBody, device_worn: bool) -> Result<(LegModel, f64), SubjectError> {
+    exo_core::model::check_urdf_text(template_urdf).map_err(|e| SubjectError::Template(e.to_string()))?;
     let template = urdf_rs::read_from_string(template_urdf).map_err(|e| SubjectError::Template(e.to_string()))?;
     let config = ScalingConfig::default();
     let mut robot = scale_robot(&template, body, &config)?;

@@ -15,6 +15,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use super::*;
 use crate::checks::Reading;
+use crate::supervisor::{PostureProblem, ResetRefused};
 use crate::config::Config;
 
 /// Sensor frames of a wearer of the template leg: IMU readings from the leg's forward
@@ -36,15 +37,16 @@ struct FrameBuilder {
 }
 
 impl FrameBuilder {
-    /// Standing still on both halves of the shoe, the cable at 5 N, at t = 0.
+    /// Standing still on both halves of the shoe (mostly on the heel), the cable at 5 N, at
+    /// t = 0.
     fn standing() -> Self {
         let model = LegModel::from_urdf_str(exo_sim::TEMPLATE_URDF).unwrap();
         Self {
             model,
             now: Duration::ZERO,
             q: [0.0; 5],
-            front: [0.0, 0.0, -180.0, 0.0, 0.0, 0.0],
-            rear: [0.0, 0.0, -180.0, 0.0, 0.0, 0.0],
+            front: [0.0, 0.0, STAND.0, 0.0, 0.0, 0.0],
+            rear: [0.0, 0.0, STAND.1, 0.0, 0.0, 0.0],
             load_cell: 5.0,
             errors: [None; 8],
             stale: [false; 8],
@@ -59,17 +61,19 @@ impl FrameBuilder {
         self
     }
 
-    /// The knee flexed by `deg` (the template's knee axis is -y: flexion is negative q).
+    /// The knee flexed by `deg` with the foot flat on the ground (the template's knee axis is
+    /// -y, the ankle's +y: flexion is negative q at both).
     fn knee_flexed(mut self, deg: f64) -> Self {
         self.q[0] = -deg.to_radians();
+        self.q[2] = -deg.to_radians();
         self
     }
 
-    /// The ground pushing up on the front and rear of the shoe with `front` and `rear` N (the
-    /// sensors' z axes point down, into the ground).
+    /// The ground pushing up on the front and rear of the (flat) shoe with `front` and `rear`
+    /// N (the sensors' z axes point up, out of the ground).
     fn ground(mut self, front: f64, rear: f64) -> Self {
-        self.front[2] = -front;
-        self.rear[2] = -rear;
+        self.front[2] = front;
+        self.rear[2] = rear;
         self
     }
 
@@ -163,18 +167,28 @@ fn calibrate(tick: &mut ControlTick) -> u64 {
     u64::from(ticks) + 1
 }
 
-/// A held squat frame: knee at 60 deg, 650 N on the shoe, mostly on the front.
+/// Vertical loads on the front and rear halves of the shoe standing, N: mostly on the heel (the
+/// template's knee moment is then within the bundled model's training data).
+const STAND: (f64, f64) = (60.0, 300.0);
+/// Knee flexion of the held squat, deg, and its loads, N (a knee moment of about 90 N m).
+const SQUAT: (f64, f64, f64) = (45.0, 290.0, 250.0);
+
+/// A held squat frame.
 fn squat() -> FrameBuilder {
-    FrameBuilder::standing().knee_flexed(60.0).ground(450.0, 200.0)
+    FrameBuilder::standing().knee_flexed(SQUAT.0).ground(SQUAT.1, SQUAT.2)
 }
 
-/// From standing into [`squat`] at 10 deg and at most 45 N per sensor per tick (a jump of the
-/// IMUs by more than 30 deg, or of a wrench by 300 N, in one tick is a broken sensor); returns
-/// the next tick number.
+/// The frame a fraction `s` of the way from standing to [`squat`].
+fn squatting(s: f64) -> FrameBuilder {
+    FrameBuilder::standing().knee_flexed(SQUAT.0 * s).ground(STAND.0 + (SQUAT.1 - STAND.0) * s, STAND.1 + (SQUAT.2 - STAND.1) * s)
+}
+
+/// From standing into [`squat`] in six ticks, 7.5 deg and at most 40 N per sensor per tick (a
+/// jump of the IMUs by more than 30 deg, or of a wrench by 300 N, in one tick is a broken
+/// sensor); returns the next tick number.
 fn squat_down(tick: &mut ControlTick, mut k: u64) -> u64 {
     for step in 1..=6 {
-        let s = f64::from(step) / 6.0;
-        let frame = FrameBuilder::standing().knee_flexed(60.0 * s).ground(180.0 + 270.0 * s, 180.0 + 20.0 * s);
+        let frame = squatting(f64::from(step) / 6.0);
         tick.run_once(&frame.tick(k).build(), 0, Request::None);
         assert_eq!(tick.record().faults, 0, "{:?}", fault::names(tick.record().faults).collect::<Vec<_>>());
         k += 1;
@@ -215,7 +229,7 @@ fn the_record_holds_what_came_in() {
     }
     assert_eq!((r.wrench_front, r.wrench_rear, r.force_measured), (frame.wrench_front.value, frame.wrench_rear.value, frame.load_cell.value));
     assert_eq!(r.force_loop_faults, fault::OVERRUN);
-    assert!((r.knee_flexion - 60f64.to_radians()).abs() < 1e-9, "{}", r.knee_flexion.to_degrees());
+    assert!((r.knee_flexion - SQUAT.0.to_radians()).abs() < 1e-9, "{}", r.knee_flexion.to_degrees());
     assert!(r.tau_kf > 50.0, "a loaded squat needs an extension moment: {}", r.tau_kf);
     assert!((r.tau_hat - (r.tau_kf - r.tau_d)).abs() < 1e-12);
 }
@@ -274,10 +288,10 @@ fn a_knee_outside_the_training_data_faults() {
     let mut k = squat_down(&mut tick, k);
     // Loading the squat with three times the body's weight: a knee moment beyond the model's
     // training motions (at most 138 N m, plus 10 % of the box's width), 150 N a tick.
-    let mut front = 450.0;
+    let mut front = SQUAT.1;
     while tick.record().faults == 0 && front < 1950.0 {
         front += 150.0;
-        tick.run_once(&FrameBuilder::standing().knee_flexed(60.0).ground(front, 200.0).tick(k).build(), 0, Request::None);
+        tick.run_once(&FrameBuilder::standing().knee_flexed(SQUAT.0).ground(front, SQUAT.2).tick(k).build(), 0, Request::None);
         k += 1;
     }
     assert!(tick.record().tau_hat > 152.0, "{}", tick.record().tau_hat);
@@ -329,5 +343,46 @@ fn a_model_the_tick_cannot_feed_is_refused_by_what_is_wrong() {
     s.limits = ForceLimits::new(5.0, 180.0, 10.0).unwrap();
     s.mfac.horizon = 0;
     assert!(matches!(ControlTick::new(&s, model, gpr), Err(TickError::LawSettings(_))));
+}
+
+
+#[test]
+fn a_reset_is_refused_unless_the_wearer_stands_still_and_upright() {
+    let mut tick = tick_with(Law::Constant { fraction: 0.15 });
+    let k = calibrate(&mut tick);
+    let mut k = squat_down(&mut tick, k);
+    // A fault on the squat, gone at once; the ramp to pretension runs out.
+    tick.run_once(&squat().failing(sensor::WRENCH_REAR, ErrorKind::Timeout).tick(k).build(), 0, Request::None);
+    assert_eq!(tick.supervisor().state(), SupervisorCode::Fault);
+    for _ in 0..40 {
+        k += 1;
+        tick.run_once(&squat().tick(k).build(), 0, Request::None);
+    }
+    let Err(ResetRefused::NotStandingStill(PostureProblem::KneeFlexed { deg, max })) = tick.check_reset() else {
+        panic!("{:?}", tick.check_reset())
+    };
+    assert!((deg - SQUAT.0).abs() < 1e-6 && max == 15.0, "{deg} {max}");
+    // A reset asked on the squat is dropped: the tick stays in fault, the IMUs keep their zero.
+    k += 1;
+    tick.run_once(&squat().tick(k).build(), 0, Request::Reset);
+    assert_eq!(tick.supervisor().state(), SupervisorCode::Fault);
+    // Standing up: refused while the knee still moves, taken once still on both feet.
+    for step in (0..6).rev() {
+        k += 1;
+        tick.run_once(&squatting(f64::from(step) / 6.0).tick(k).build(), 0, Request::None);
+    }
+    assert!(matches!(tick.check_reset(), Err(ResetRefused::NotStandingStill(PostureProblem::Moving { .. }))), "{:?}", tick.check_reset());
+    k += 1;
+    tick.run_once(&FrameBuilder::standing().tick(k).build(), 0, Request::None);
+    assert_eq!(tick.check_reset(), Ok(()));
+    // On one foot: refused by the unloaded half of the shoe.
+    k += 1;
+    tick.run_once(&FrameBuilder::standing().ground(STAND.0 + 200.0, 2.0).tick(k).build(), 0, Request::None);
+    assert!(matches!(tick.check_reset(), Err(ResetRefused::NotStandingStill(PostureProblem::ShoeUnloaded { sensor: "rear FT sensor", .. }))));
+    k += 1;
+    tick.run_once(&FrameBuilder::standing().tick(k).build(), 0, Request::None);
+    k += 1;
+    tick.run_once(&FrameBuilder::standing().tick(k).build(), 0, Request::Reset);
+    assert_eq!(tick.supervisor().state(), SupervisorCode::Calibrating);
 }
 
