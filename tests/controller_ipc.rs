@@ -85,6 +85,15 @@ fn a_monitor_receives_the_controllers_state_and_commands_change_w_r_or_are_refus
     assert!(view.starts_with(&format!("{PREFIX}/{device}/state  tick ")), "{view}");
     assert!(view.contains("law         mfac  w_r 0.950"), "{view}");
 
+    // The one controller under the prefix is found without its device name, and listed.
+    let list = exo(&["monitor", "--list", "--prefix", PREFIX]);
+    assert_eq!((list.status.code(), String::from_utf8_lossy(&list.stdout).trim()), (Some(0), device.as_str()), "{}", text(&list));
+    let found = text(&exo(&["monitor", "--once", "--prefix", PREFIX, "--timeout", "2"]));
+    assert!(found.starts_with(&format!("{PREFIX}/{device}/state  tick ")), "{found}");
+    let none = exo(&["monitor", "--list", "--prefix", "exo-nobody-here"]);
+    assert_eq!(none.status.code(), Some(2), "{}", text(&none));
+    assert!(text(&none).contains("no controller is running under the prefix \"exo-nobody-here\""), "{}", text(&none));
+
     let (code, out) = cmd(&device, &["set-wr", "0.6"]);
     assert_eq!((code, out.as_str()), (Some(0), "set w_r = 0.6: accepted"));
     let view = text(&monitor_once(&device));

@@ -19,9 +19,10 @@ use crate::{EXIT_NO_CONTROLLER, EXIT_REFUSED, fail};
 /// Which device's services `exo monitor` and `exo cmd` talk to: `<prefix>/<device>/state|cmd`.
 #[derive(clap::Args)]
 pub struct IpcTarget {
-    /// Device name of the controller (its config's IPC device).
-    #[arg(long, global = true, default_value = exo_ipc::DEFAULT_DEVICE)]
-    device: String,
+    /// Device name of the controller (its config's IPC device) [default: the one controller
+    /// running under --prefix].
+    #[arg(long, global = true)]
+    device: Option<String>,
     /// Service name prefix of the controller (its config's IPC prefix).
     #[arg(long, global = true, default_value = exo_ipc::DEFAULT_PREFIX)]
     prefix: String,
@@ -35,6 +36,10 @@ pub struct MonitorArgs {
     /// Print one sample and exit.
     #[arg(long)]
     once: bool,
+    /// List the devices whose controllers run under --prefix, one per line, and exit (exit code
+    /// 2 when there is none).
+    #[arg(long)]
+    list: bool,
     /// Seconds to wait for a controller, and the longest gap between samples while live.
     #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     timeout: f64,
@@ -99,8 +104,26 @@ impl LawArg {
     }
 }
 
+/// The services of `--device`, or of the one controller running under `--prefix`.
 fn ipc_names(target: &IpcTarget) -> Result<exo_ipc::ServiceNames, String> {
-    exo_ipc::ServiceNames::new(&target.prefix, &target.device).map_err(|e| e.to_string())
+    let device = match &target.device {
+        Some(d) => d.clone(),
+        None => {
+            let devices = exo_ipc::running_devices(&target.prefix).map_err(|e| e.to_string())?;
+            match devices.as_slice() {
+                [one] => one.clone(),
+                [] => {
+                    return Err(format!(
+                        "no controller is running under the prefix {:?} (a controller serves IPC with [ipc] enabled = true; \
+                         name another prefix with --prefix)",
+                        target.prefix
+                    ));
+                }
+                several => return Err(format!("several controllers are running: {}; choose one with --device", several.join(", "))),
+            }
+        }
+    };
+    exo_ipc::ServiceNames::new(&target.prefix, &device).map_err(|e| e.to_string())
 }
 
 /// A `--timeout` and the like: within (0, 3600] s.
@@ -155,8 +178,22 @@ pub fn send_command(args: &CmdArgs) -> ExitCode {
 pub fn monitor(args: &MonitorArgs) -> ExitCode {
     use exo_ipc::{IpcNode, StateSubscriber};
     use std::io::{IsTerminal, Write};
-    let MonitorArgs { target, once, timeout, rate } = args;
+    let MonitorArgs { target, once, list, timeout, rate } = args;
     exo_ipc::quiet_iceoryx2_logging();
+    if *list {
+        return match exo_ipc::running_devices(&target.prefix) {
+            Ok(devices) if devices.is_empty() => {
+                fail("monitor", &format!("no controller is running under the prefix {:?}", target.prefix), EXIT_NO_CONTROLLER)
+            }
+            Ok(devices) => {
+                for d in devices {
+                    println!("{d}");
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail("monitor", &e.to_string(), EXIT_NO_CONTROLLER),
+        };
+    }
     let setup = ipc_names(target).and_then(|names| {
         let period = if rate.is_finite() && (0.1..=100.0).contains(rate) {
             Duration::from_secs_f64(1.0 / rate)

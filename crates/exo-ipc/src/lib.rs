@@ -262,6 +262,31 @@ pub fn quiet_iceoryx2_logging() {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
 }
 
+/// The devices whose controllers offer their state under `prefix` (a service
+/// `<prefix>/<device>/state` exists), sorted: how `exo monitor` and `exo cmd` find the one
+/// controller that runs without being told its device name. A controller that crashed may leave
+/// its service behind until iceoryx2 cleans it up; connecting to it then reports no controller.
+pub fn running_devices(prefix: &str) -> Result<Vec<String>, IpcError> {
+    use iceoryx2::prelude::{CallbackProgression, Config};
+    use iceoryx2::service::Service as _;
+    let start = format!("{prefix}/");
+    let mut devices = Vec::new();
+    ipc::Service::list(Config::global_config(), |service| {
+        let name = service.static_details.name().to_string();
+        if let Some(device) = name.strip_prefix(&start).and_then(|rest| rest.strip_suffix("/state"))
+            && !device.is_empty()
+            && !device.contains('/')
+        {
+            devices.push(device.to_owned());
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::Service { service: format!("{prefix}/*/state"), what: "listing the services", reason: format!("{e:?}") })?;
+    devices.sort();
+    devices.dedup();
+    Ok(devices)
+}
+
 /// Whether POSIX shared memory is usable here (`/dev/shm` exists and is writable): tests skip
 /// with a printed reason where it is not (some containers).
 pub fn shared_memory_available() -> bool {
