@@ -24,8 +24,10 @@ pub fn read(path: Option<&Path>, invalid: impl FnOnce(&Path, ConfigError) -> Str
         let config = Config::bundled_default().map_err(|e| e.to_string())?;
         return Ok(DeviceConfig { config, text: DEFAULT_CONFIG.to_owned(), embedded_model: Some(DEFAULT_GPR_MODEL) });
     };
-    let text = exo_runtime::read_config_text(path).map_err(|e| e.to_string())?;
-    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let config = Config::from_toml_str(&text, &base).map_err(|e| invalid(path, e))?;
+    let (config, text) = Config::load_with_text(path).map_err(|e| match e {
+        // These name the path already.
+        ConfigError::Read { .. } | ConfigError::NotAConfigFile { .. } => e.to_string(),
+        e => invalid(path, e),
+    })?;
     Ok(DeviceConfig { config, text, embedded_model: None })
 }

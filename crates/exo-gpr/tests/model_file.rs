@@ -923,9 +923,9 @@ fn the_bundled_model_is_within_the_default_limits() {
 }
 
 /// Load times at 1000 and 2000 points (the default cap), for the doc of MAX_TRAINING_POINTS:
-/// `cargo test --release -p exo-gpr --test model_file -- --ignored --nocapture load_time`.
+/// a measurement, not an assertion (speed is measured, not asserted in a test).
 #[test]
-#[ignore = "timing, run in release"]
+#[ignore = "a measurement without assertions: run in release by scripts/gpr_load_time.sh"]
 fn load_time_at_the_point_cap() {
     for n in [1000, MAX_TRAINING_POINTS] {
         let text = common::synthetic_model(n, KernelFamily::Rbf).to_json_string();

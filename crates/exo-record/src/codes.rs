@@ -164,6 +164,23 @@ impl From<Option<exo_hal::ErrorKind>> for DeviceStatus {
     }
 }
 
+impl DeviceStatus {
+    /// The device error kind this status stands for (`None`: the device answered): the way
+    /// back from a record or the loop link to the kind the checks act on.
+    pub fn error_kind(self) -> Option<exo_hal::ErrorKind> {
+        use exo_hal::ErrorKind as K;
+        match self {
+            Self::Answered => None,
+            Self::Timeout => Some(K::Timeout),
+            Self::Disconnected => Some(K::Disconnected),
+            Self::OutOfRange => Some(K::OutOfRange),
+            Self::Protocol => Some(K::Protocol),
+            Self::BusOff => Some(K::BusOff),
+            Self::Other => Some(K::Other),
+        }
+    }
+}
+
 code_enum! {
     /// A supervisor fault bit ([`crate::TickRecord::faults`]): its code is the bit's index, so
     /// its mask is `1 << code` ([`Self::mask`], the [`crate::fault`] constants).

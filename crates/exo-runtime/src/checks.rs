@@ -109,15 +109,7 @@ pub(crate) fn status_code<T>(r: &Reading<T>) -> u8 {
 
 /// The error kind of a stored device status; an unknown code reads as [`ErrorKind::Other`].
 pub(crate) fn error_of_status(code: u8) -> Option<ErrorKind> {
-    match DeviceStatus::try_from(code) {
-        Ok(DeviceStatus::Answered) => None,
-        Ok(DeviceStatus::Timeout) => Some(ErrorKind::Timeout),
-        Ok(DeviceStatus::Disconnected) => Some(ErrorKind::Disconnected),
-        Ok(DeviceStatus::OutOfRange) => Some(ErrorKind::OutOfRange),
-        Ok(DeviceStatus::Protocol) => Some(ErrorKind::Protocol),
-        Ok(DeviceStatus::BusOff) => Some(ErrorKind::BusOff),
-        Ok(DeviceStatus::Other) | Err(_) => Some(ErrorKind::Other),
-    }
+    DeviceStatus::try_from(code).map_or(Some(ErrorKind::Other), DeviceStatus::error_kind)
 }
 
 fn device_bits(error: Option<ErrorKind>) -> u32 {

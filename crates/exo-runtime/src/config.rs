@@ -122,7 +122,7 @@ pub enum ConfigError {
 /// The text of the configuration file at `path`: refused unless it is a regular file of at
 /// most [`MAX_CONFIG_BYTES`] (a FIFO would block start-up, `/dev/zero` would never end); read
 /// through a bound, so a file that grows while it is read is refused too.
-pub fn read_config_text(path: &Path) -> Result<String, ConfigError> {
+fn read_config_text(path: &Path) -> Result<String, ConfigError> {
     use std::io::Read;
     let refuse = |reason: String| ConfigError::NotAConfigFile { path: path.to_path_buf(), reason };
     let read_error = |source| ConfigError::Read { path: path.to_path_buf(), source };
@@ -502,10 +502,15 @@ impl Config {
 
     /// Reads and validates `path`: a regular file of at most [`MAX_CONFIG_BYTES`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        Self::load_with_text(path).map(|(config, _)| config)
+    }
+
+    /// [`Config::load`], with the file's text (which a session stores in its log).
+    pub fn load_with_text(path: impl AsRef<Path>) -> Result<(Self, String), ConfigError> {
         let path = path.as_ref();
         let text = read_config_text(path)?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        Self::from_toml_str(&text, &base)
+        Ok((Self::from_toml_str(&text, &base)?, text))
     }
 
     /// Parses and validates TOML text; relative paths resolve against `base_dir`.

@@ -14,7 +14,7 @@ mod tick;
 pub use checks::{CheckSettings, Reading, SensorChecks, SensorFrame};
 pub use config::{
     Backend, Config, ConfigError, ConstantConfig, DEFAULT_CONFIG, DEFAULT_GPR_MODEL, DEFAULT_GPR_MODEL_PATH, DeviceConfig, IpcConfig, LawConfig, LegSource,
-    LimitsConfig, LogFailurePolicy, LoggingConfig, MAX_CONFIG_BYTES, MAX_LOG_QUEUE, MfacConfig, RunConfig, SubjectConfig, read_config_text,
+    LimitsConfig, LogFailurePolicy, LoggingConfig, MAX_CONFIG_BYTES, MAX_LOG_QUEUE, MfacConfig, RunConfig, SubjectConfig,
 };
 pub use force_loop::{FORCE_PERIOD, ForceLoop, ForceLoopSettings, ForceStep};
 pub use link::{ForceReadings, LoopLink, MAX_READ_ATTEMPTS};
