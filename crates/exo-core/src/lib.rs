@@ -1,6 +1,9 @@
 #![doc = include_str!("../README.md")]
 
+pub mod arm_ik;
 pub mod bounded_file;
+pub mod dh;
+pub mod dynamics;
 pub mod fatigue;
 pub mod force_control;
 pub mod imu;

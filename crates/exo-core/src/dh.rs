@@ -1,0 +1,1 @@
+//! Denavit-Hartenberg chains (Sec. 2.2 of `upper-limb-extended-fuzzy.md`).
