@@ -3,8 +3,8 @@
 //! MFAC, the bundled GPR model), prints a summary and leaves an MCAP log; `--check-config`
 //! only validates; `--replay FILE.mcap` re-runs a recorded session through the same tick.
 //! With `device.backend = "hardware"`, `--check-config` also identifies every device of
-//! `[hardware]` (one line each: `imu thigh: VN-100T serial ... on /dev/ttyUSB0`); a run is refused
-//! until the hardware executor exists.
+//! `[hardware]` (one line each: `imu thigh: VN-100T serial ... on /dev/ttyUSB0`); a run opens and
+//! identifies them the same way, then drives them on two threads at real-time pace.
 //! Exit code 0, or 2 with `exo-controller: error: MESSAGE` (a replay that differs included).
 //!
 //! MFAC paper equations: the 100 Hz tick it runs evaluates eqs 1-6 (joint state, shoe
@@ -138,12 +138,6 @@ fn main_with(args: &Args) -> Result<u8, String> {
         );
         return if report.differing == 0 { Ok(0) } else { Err("the replay differs from the recording".into()) };
     }
-    if config.device.backend == Backend::Hardware {
-        return Err("device.backend = \"hardware\": the hardware executor (a session on the real devices) is not \
-                    available yet; `exo-controller --config FILE --check-config` validates the configuration and \
-                    identifies every device"
-            .into());
-    }
     // Before the models load, so a SIGINT/SIGTERM during start-up is an emergency stop too.
     exo_runtime::install_signal_handlers()?;
     let options = RunOptions {
@@ -155,7 +149,11 @@ fn main_with(args: &Args) -> Result<u8, String> {
         embedded_model: embedded,
         no_log: args.no_log,
     };
-    let summary = run(&config, &options).map_err(|e| e.to_string())?;
+    let summary = match config.device.backend {
+        Backend::Hardware => exo_runtime::run_hardware(&config, &options),
+        _ => run(&config, &options),
+    }
+    .map_err(|e| e.to_string())?;
     print!("{summary}");
     Ok(summary.end().exit_code())
 }

@@ -5,7 +5,7 @@
 //! configuration is `config/exo-muscle.example.toml` with its ports replaced by the emulators'.
 //! `--check-config` identifies every device (one line each, exit 0) without moving the drive;
 //! with the calf IMU unplugged it exits 2 naming `imu calf` and its port. A run (without
-//! `--check-config`) is refused: the hardware executor is not available yet. Loopback only;
+//! `--check-config`) on devices that do not answer stops at start-up naming each. Loopback only;
 //! every wait is bounded.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
@@ -239,18 +239,27 @@ fn check_config_identifies_every_device_then_names_the_one_unplugged() {
 }
 
 #[test]
-fn a_hardware_run_is_refused_until_the_executor_exists() {
+fn a_hardware_run_whose_devices_do_not_answer_names_every_one_and_exits_2() {
+    // The example's devices are not on this machine: a run stops at start-up, before either
+    // loop, and lists each device with its port and what to check.
     let dir = tempfile::tempdir().unwrap();
     let config = repo().join("config/exo-muscle.example.toml").display().to_string();
+    let started = Instant::now();
     let run = controller(&["--config", config.as_str(), "--no-log", "--duration", "1"], dir.path());
     assert_eq!(run.code, Some(2), "stdout:\n{}\nstderr:\n{}", run.stdout, run.stderr);
-    assert!(
-        run.stderr.starts_with("exo-controller: error: device.backend = \"hardware\": the hardware executor"),
-        "{}",
-        run.stderr
-    );
-    assert!(run.stderr.contains("not available yet") && run.stderr.contains("--check-config"), "{}", run.stderr);
+    assert!(run.stderr.starts_with("exo-controller: error: 8 device(s) did not answer at start-up:"), "{}", run.stderr);
+    for device in [
+        "imu thigh on /dev/serial/by-id/usb-FTDI_VN-100_thigh-if00-port0: ",
+        "imu front_shoe on /dev/serial/by-id/usb-FTDI_VN-100_front_shoe-if00-port0: ",
+        "wrench front on 192.168.1.1:49152: ",
+        "wrench rear on 192.168.1.2:49152: ",
+        "actuator on /dev/serial/by-id/usb-CANable_slcan-if00 (SLCAN, CAN at 1 Mbit/s): ",
+        "load cell on /dev/serial/by-id/usb-FTDI_loadcell-if00-port0: ",
+    ] {
+        assert!(run.stderr.contains(device), "{device} in {}", run.stderr);
+    }
     assert!(run.stdout.is_empty(), "{}", run.stdout);
+    assert!(started.elapsed() < Duration::from_secs(10), "took {:?}", started.elapsed());
 }
 
 #[test]

@@ -13,6 +13,13 @@
 //! - `ak --slcan PORT`: each AK drive id through an SLCAN adapter, without moving anything:
 //!   see [`probe_ak`] for why the probe sends "exit motor mode" and nothing else.
 //! - `netft ADDR[:PORT]`: RDT streaming started, one record read and scaled, streaming stopped.
+//!
+//! `exo hw emulate --write-config FILE`: the Exo-Muscle's devices emulated on pseudo-terminals
+//! and 127.0.0.1, fed by the simulated subject of a configuration
+//! ([`exo_runtime::hardware::emulate`]); FILE is that configuration turned into a hardware one
+//! for them, which `exo-controller --config FILE` runs. `--fault DEVICE:KIND@SECONDS` injects a
+//! fault at a time of the session. It runs until the controller's session is over (the drive
+//! leaves motor mode), the simulated motion ends, `--limit`, or SIGINT/SIGTERM.
 
 use std::collections::BTreeMap;
 use std::net::{IpAddr, SocketAddr, ToSocketAddrs};
@@ -47,6 +54,31 @@ pub enum HwCommand {
         #[command(subcommand)]
         device: ProbeCommand,
     },
+    /// Emulate the Exo-Muscle's devices (four VN-100s, two Net F/Ts, an AK drive behind an
+    /// SLCAN adapter, a load cell), fed by a simulated subject, and write the hardware
+    /// configuration `exo-controller --config` runs on them.
+    Emulate(EmulateArgs),
+}
+
+/// `exo hw emulate`.
+#[derive(Args)]
+pub struct EmulateArgs {
+    /// The configuration whose [sim] subject and motion feed the devices (default: the
+    /// bundled one, simulated S1 static squat).
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// Where to write the hardware configuration for the emulated devices.
+    #[arg(long, value_name = "FILE")]
+    write_config: std::path::PathBuf,
+    /// A fault to inject, DEVICE:KIND@SECONDS after the session starts (repeatable).
+    #[arg(long = "fault", value_name = "DEVICE:KIND@SECONDS")]
+    faults: Vec<exo_runtime::hardware::emulate::ScheduledFault>,
+    /// VN-100 output rate, Hz (800 / an integer).
+    #[arg(long, default_value_t = 200)]
+    imu_rate: u32,
+    /// Stop after this many seconds whatever happens.
+    #[arg(long, default_value_t = 3600.0)]
+    limit: f64,
 }
 
 /// `exo hw probe`.
@@ -138,7 +170,100 @@ pub fn run(command: &HwCommand) -> ExitCode {
             ProbeCommand::Ak(args) => probe_ak(args),
             ProbeCommand::Netft(args) => probe_netft(args),
         },
+        HwCommand::Emulate(args) => match emulate(args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(message) => fail("hw emulate", &message, EXIT_ERROR),
+        },
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// emulate
+
+fn emulate(args: &EmulateArgs) -> Result<(), String> {
+    use exo_runtime::hardware::emulate::{EmulatedDevice, EmulatorOptions};
+    if !(args.limit.is_finite() && args.limit > 0.0 && args.limit <= 86_400.0) {
+        return Err(format!("--limit = {} is outside (0, 86400] s", args.limit));
+    }
+    let device = crate::device_config::read(args.config.as_deref(), |_, e| e.to_string())?;
+    let sim = device.config.sim.as_ref().ok_or("the configuration has no [sim] section to emulate")?;
+    let out_dir = match args.write_config.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    // The written configuration's model files: the bundled model written beside it, a file's
+    // paths made absolute (the new file may live elsewhere).
+    let mut set = Vec::new();
+    if let Some(model) = device.embedded_model {
+        let name = std::path::Path::new(exo_runtime::DEFAULT_GPR_MODEL_PATH)
+            .file_name()
+            .map_or_else(|| "s1-default.gpr.json".into(), |n| n.to_string_lossy().into_owned());
+        let path = out_dir.join(&name);
+        std::fs::write(&path, model).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        set.push(("gpr_model", format!("{name:?}")));
+    } else {
+        let model = device.config.resolve(&device.config.subject.gpr_model);
+        set.push(("gpr_model", format!("{:?}", absolute(&model)?)));
+        if let exo_runtime::LegSource::File(urdf) = &device.config.subject.urdf {
+            set.push(("urdf", format!("{:?}", absolute(&device.config.resolve(urdf))?)));
+        }
+    }
+    let options = EmulatorOptions {
+        imu_rate_hz: args.imu_rate,
+        limit: Duration::from_secs_f64(args.limit),
+        faults: args.faults.clone(),
+        ..EmulatorOptions::default()
+    };
+    exo_runtime::install_signal_handlers()?;
+    let emulated = EmulatedDevice::start(sim.sim_config(true), &options, |f| {
+        println!("fault {} injected at session {:.3} s (CLOCK_MONOTONIC {} ns)", f.fault, f.session_s, f.monotonic_ns);
+    })
+    .map_err(|e| e.to_string())?;
+    let text = emulated.hardware_config(&device.text, &set)?;
+    std::fs::write(&args.write_config, text)
+        .map_err(|e| format!("cannot write {}: {e}", args.write_config.display()))?;
+    let p = emulated.ports();
+    println!("emulated Exo-Muscle ready; hardware configuration written to {}", args.write_config.display());
+    for (role, port) in ["thigh", "calf", "rear_shoe", "front_shoe"].iter().zip(&p.imus) {
+        println!("  imu {role}: VN-100 on {port}");
+    }
+    for (role, addr) in ["front", "rear"].iter().zip(&p.wrench) {
+        println!("  wrench {role}: Net F/T on {addr}");
+    }
+    println!("  actuator: AK80-9 id 1 behind an SLCAN adapter on {}", p.slcan);
+    println!("  load cell: text lines on {}", p.load_cell);
+    println!("run: exo-controller --config {}", args.write_config.display());
+    let mut over_since: Option<Instant> = None;
+    let end = emulated.wait(|e| {
+        if exo_runtime::signalled() {
+            return true;
+        }
+        // Half a second after the drive left motor mode, so the controller's last frames land.
+        if e.session_over() {
+            return over_since.get_or_insert_with(Instant::now).elapsed() > Duration::from_millis(500);
+        }
+        false
+    });
+    if let Some(error) = &end.error {
+        return Err(format!("the simulator stopped: {error}"));
+    }
+    if end.started {
+        println!(
+            "emulator: session of {:.2} simulated s; the subject's true V = {:.3}, the simulated drive drew {:.1} J; \
+             the simulator was at most {:.1} ms behind real time",
+            end.sim_time_s,
+            end.true_v,
+            end.energy_j,
+            end.max_lag_s * 1e3
+        );
+    } else {
+        println!("emulator: no session started (the drive never entered motor mode)");
+    }
+    Ok(())
+}
+
+fn absolute(path: &std::path::Path) -> Result<std::path::PathBuf, String> {
+    std::path::absolute(path).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 // ---------------------------------------------------------------------------------------------

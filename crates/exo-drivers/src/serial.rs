@@ -199,6 +199,13 @@ impl SerialPort {
         Ok((master, slave))
     }
 
+    /// Sets how long [`ByteStream::write_all`] may wait in all (a device emulator's output,
+    /// like a real device's, should not wait at all for a host that is not reading: 1 ms).
+    /// Clamped to (0, 1 s].
+    pub fn set_write_timeout(&mut self, timeout: Duration) {
+        self.write_timeout = timeout.clamp(Duration::from_micros(1), MAX_WRITE_TIMEOUT);
+    }
+
     /// The device path (or a description of a pseudo-terminal master).
     pub fn name(&self) -> &str {
         &self.name

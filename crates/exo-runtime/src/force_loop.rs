@@ -11,7 +11,7 @@
 use core::time::Duration;
 
 use exo_core::force_control::{ForceControlError, ForceControlSettings, ForceController};
-use exo_hal::{ActuatorCommand, LoadCell, TendonActuator};
+use exo_hal::{ActuatorCommand, Clock, LoadCell, TendonActuator};
 
 use exo_mfac::ForceLimits;
 use exo_record::fault;
@@ -102,14 +102,16 @@ impl ForceLoop {
         self.steps
     }
 
-    /// One 1 kHz step at `now` with the control tick's latest `output`. The load cell and the
+    /// One 1 kHz step on `clock` with the control tick's latest `output`. The load cell and the
     /// drive are read every step, also while the motor is disabled, so the control tick keeps
-    /// watching them ([`Self::readings`]).
-    pub fn step<L: LoadCell, A: TendonActuator>(&mut self, now: Duration, load_cell: &mut L, actuator: &mut A, output: &TickOutput) -> ForceStep {
+    /// watching them ([`Self::readings`]); their ages are judged at the clock's time after the
+    /// reads (a real driver stamps what it reads during the read).
+    pub fn step<C: Clock, L: LoadCell, A: TendonActuator>(&mut self, clock: &C, load_cell: &mut L, actuator: &mut A, output: &TickOutput) -> ForceStep {
         self.steps += 1;
         let mut step = ForceStep { position: None, measured: f64::NAN, faults: 0 };
         let load = Reading::from_result(load_cell.read_force());
         let drive = Reading::from_result(actuator.state());
+        let now = clock.now();
         self.readings = ForceReadings { load_cell: load, actuator: drive };
         if !output.motor_enabled {
             self.controller.reset();

@@ -135,6 +135,12 @@ impl LoopLink {
         ]);
     }
 
+    /// Whether the force loop has published readings yet (beyond the defaults the link starts
+    /// with).
+    pub fn readings_published(&self) -> bool {
+        self.readings.seq.load(Ordering::Acquire) > 2
+    }
+
     /// Control side: the force loop's latest readings (`None`: the read kept racing a write).
     pub fn readings(&self) -> Option<ForceReadings> {
         let (w, _) = self.readings.read()?;

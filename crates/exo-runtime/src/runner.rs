@@ -1,4 +1,4 @@
-//! Executors of a simulated session and its summary:
+//! Executors of a session and its summary:
 //!
 //! - **lock-step, as fast as possible** ([`Pace::Fast`]): one thread steps the simulator 1 ms at
 //!   a time, the force loop every step, the control tick every 10th ([`SimController`]);
@@ -13,6 +13,12 @@
 //!   scheduling), memory is locked once; wake-up latency and compute time are measured per
 //!   period into pre-allocated buffers, overruns counted and logged.
 //!
+//! - **the real devices** ([`run_hardware`], `device.backend = "hardware"`): the same two
+//!   threads and deadlines on the devices of [`crate::hardware::open`], with the operating
+//!   system's monotonic clock as the devices' and the loops' time. There is no world to step
+//!   and no catching up: a missed period is an overrun, never made up with commands sent back
+//!   to back.
+//!
 //! Around the ticks (`Bookkeeping`): the signal flag and IPC commands become requests between
 //! ticks, every tick's [`TickRecord`] goes to the log queue and the IPC publisher, supervisor
 //! transitions and faults become log events, and the run ends (orderly stop) at
@@ -22,12 +28,13 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use exo_hal::{Clock, LoadCell, MonotonicClock, OrientationSensor, TendonActuator, WrenchSensor};
 use exo_record::Law;
 use exo_sim::{Pace, Simulator, Truth};
 
 use crate::config::{Config, LogFailurePolicy};
 
-use crate::sides::{ControllerError, SimControlSide, SimController, SimForceSide, load_gpr, step_plant};
+use crate::sides::{ControlSide, ControllerError, ForceSide, SimController, leg_model, load_gpr, step_plant};
 use crate::link::LoopLink;
 use exo_ipc::{CommandLimits, ControllerIpc, LiveSettings};
 use exo_log::{EventRecord, LogOptions, LogSummary, LogWriter, Logger};
@@ -111,16 +118,17 @@ pub struct Summary {
     pub stop_fatigue: Option<f64>,
     /// Estimated V at the end.
     pub final_v: f64,
-    /// The simulated subject's true V at the end.
-    pub true_v: f64,
+    /// The simulated subject's true V at the end (`None` on the real device).
+    pub true_v: Option<f64>,
     /// Mean assistance level p = tau_d / tau_kf while assisting (tau_kf > 1 N m).
     pub mean_p: f64,
     /// Mean force reference while assisting, N.
     pub mean_force: f64,
-    /// Electrical energy drawn by the actuator, J.
-    pub energy_j: f64,
+    /// Electrical energy drawn by the actuator, J (`None` where nothing measures it: the real
+    /// device has no supply meter).
+    pub energy_j: Option<f64>,
     /// Mean electrical power, W.
-    pub mean_power_w: f64,
+    pub mean_power_w: Option<f64>,
     /// Control ticks.
     pub ticks: u64,
     /// Control-loop overruns (tick finished after its period).
@@ -198,13 +206,20 @@ impl Summary {
 impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "exo-controller: {} with {} ({} pace)", self.scenario, self.law, if self.realtime { "real-time" } else { "as-fast-as-possible" })?;
+        let truth = self.true_v.map(|v| format!(" (true {v:.3})")).unwrap_or_default();
         match (self.time_to_fatigue_s, self.stop_fatigue) {
-            (Some(t), Some(v)) => writeln!(f, "  time to V = {v}: {t:.2} s (estimated V; true V {:.3} at the end)", self.true_v)?,
-            (None, Some(v)) => writeln!(f, "  V stayed below {v}: V = {:.3} (true {:.3}) after {:.1} s", self.final_v, self.true_v, self.sim_time_s)?,
-            _ => writeln!(f, "  V = {:.3} (true {:.3}) after {:.1} s", self.final_v, self.true_v, self.sim_time_s)?,
+            (Some(t), Some(v)) => match self.true_v {
+                Some(true_v) => writeln!(f, "  time to V = {v}: {t:.2} s (estimated V; true V {true_v:.3} at the end)")?,
+                None => writeln!(f, "  time to V = {v}: {t:.2} s (estimated V)")?,
+            },
+            (None, Some(v)) => writeln!(f, "  V stayed below {v}: V = {:.3}{truth} after {:.1} s", self.final_v, self.sim_time_s)?,
+            _ => writeln!(f, "  V = {:.3}{truth} after {:.1} s", self.final_v, self.sim_time_s)?,
         }
         writeln!(f, "  mean assistance p = {:.3}, mean force reference {:.1} N", self.mean_p, self.mean_force)?;
-        writeln!(f, "  actuator energy {:.1} J, mean power {:.2} W", self.energy_j, self.mean_power_w)?;
+        match (self.energy_j, self.mean_power_w) {
+            (Some(e), Some(p)) => writeln!(f, "  actuator energy {e:.1} J, mean power {p:.2} W")?,
+            _ => writeln!(f, "  actuator energy not measured (no supply meter on this device)")?,
+        }
         writeln!(
             f,
             "  loops: {} ticks, {} control overruns, {} force-loop overruns; {:.1} simulated s in {:.2} s wall",
@@ -294,6 +309,9 @@ struct Bookkeeping<'a> {
     logger: Option<Logger>,
     ipc: Option<ControllerIpc>,
     realtime: bool,
+    /// The clock's reading when the loops started, s: the session's times count from it (0 for
+    /// a simulator; the device clock's epoch is before the devices were opened).
+    origin: f64,
     duration: f64,
     stop_v: Option<f64>,
     time_to_v: Option<f64>,
@@ -318,7 +336,8 @@ struct Bookkeeping<'a> {
 
 impl Bookkeeping<'_> {
     /// Between ticks: the signal flag, IPC commands and the end of the duration become requests.
-    fn before_tick(&mut self, control: &mut SimControlSide, t: f64) {
+    fn before_tick<C: Clock, I: OrientationSensor, W: WrenchSensor>(&mut self, control: &mut ControlSide<C, I, W>, t: f64) {
+        let t = t - self.origin;
         if crate::realtime::signalled() {
             control.request(Request::EmergencyStop);
         }
@@ -353,7 +372,13 @@ impl Bookkeeping<'_> {
 
     /// After a tick: timing fields, log, IPC, statistics, the end of the run. Returns whether
     /// the session is over.
-    fn after_tick(&mut self, control: &mut SimControlSide, wake_latency: f64, overruns: u64, force_overruns: u64) -> bool {
+    fn after_tick<C: Clock, I: OrientationSensor, W: WrenchSensor>(
+        &mut self,
+        control: &mut ControlSide<C, I, W>,
+        wake_latency: f64,
+        overruns: u64,
+        force_overruns: u64,
+    ) -> bool {
         self.overruns += overruns;
         let dropped = self.logger.as_ref().map_or(0, Logger::dropped_records);
         let r = control.record_mut();
@@ -408,7 +433,7 @@ impl Bookkeeping<'_> {
             self.it_n += 1;
             self.it_max = self.it_max.max(r.solver_iterations);
         }
-        let t = r.time_ns as f64 * 1e-9;
+        let t = r.time_ns as f64 * 1e-9 - self.origin;
         if let Some(v) = self.stop_v
             && self.time_to_v.is_none()
             && r.fatigue >= v
@@ -502,16 +527,50 @@ fn run_lock_step(
     }
 }
 
-/// The force-loop thread: the force side and the plant on 1 ms deadlines from `t0`, until the
-/// control side asks it to quit. Returns the plant (for the summary) and its timing.
-fn force_thread(
-    mut force: SimForceSide,
-    mut sim: Simulator,
+/// What the force-loop thread advances besides the force loop: the simulated plant, or nothing
+/// (the real world advances by itself).
+trait World: Send {
+    /// One base period after the force step.
+    fn step(&mut self, link: &LoopLink) -> Result<(), ControllerError>;
+    /// Whether periods the thread missed are made up in lock-step (the simulated device, whose
+    /// clock would otherwise fall behind); never for real devices, which a burst of commands
+    /// would only jolt.
+    fn catches_up(&self) -> bool;
+}
+
+impl World for Simulator {
+    fn step(&mut self, link: &LoopLink) -> Result<(), ControllerError> {
+        step_plant(self, link)
+    }
+
+    fn catches_up(&self) -> bool {
+        true
+    }
+}
+
+/// The real device's world: nothing to step.
+struct RealWorld;
+
+impl World for RealWorld {
+    fn step(&mut self, _: &LoopLink) -> Result<(), ControllerError> {
+        Ok(())
+    }
+
+    fn catches_up(&self) -> bool {
+        false
+    }
+}
+
+/// The force-loop thread: the force side and the world on 1 ms deadlines from `t0`, until the
+/// control side asks it to quit. Returns the world (for the summary) and its timing.
+fn force_thread<C: Clock, L: LoadCell, A: TendonActuator, P: World>(
+    mut force: ForceSide<C, L, A>,
+    mut world: P,
     link: &LoopLink,
     t0: u64,
     mut timing: ForceTiming,
     rt: &crate::realtime::RealtimeSettings,
-) -> (Simulator, ForceTiming, Vec<String>, Result<(), ControllerError>) {
+) -> (P, ForceTiming, Vec<String>, Result<(), ControllerError>) {
     let warnings = crate::realtime::apply(rt, rt.force_priority, rt.force_cpu, false);
     let mut step: u64 = 0;
     let result = loop {
@@ -522,7 +581,7 @@ fn force_thread(
         crate::realtime::sleep_until_ns(deadline);
         let woke = crate::realtime::monotonic_ns();
         force.step(link);
-        if let Err(e) = step_plant(&mut sim, link) {
+        if let Err(e) = world.step(link) {
             // The control side sees the devices go quiet and faults; it then asks to quit.
             break Err(e);
         }
@@ -540,27 +599,40 @@ fn force_thread(
         // Periods missed while the thread was not running: the simulated device (the force loop
         // and the plant it is part of) catches up in lock-step, as the physical world would not
         // have waited, so its clock and readings stay current for the control thread.
-        for _ in 0..skipped {
-            force.step(link);
-            if let Err(e) = step_plant(&mut sim, link) {
-                return (sim, timing, warnings, Err(e));
+        if world.catches_up() {
+            for _ in 0..skipped {
+                force.step(link);
+                if let Err(e) = world.step(link) {
+                    return (world, timing, warnings, Err(e));
+                }
             }
         }
         step = next;
     };
-    (sim, timing, warnings, result)
+    (world, timing, warnings, result)
 }
 
-/// Real-time pace on two threads: this one runs the control side, a scoped thread the force
-/// side and the plant.
-fn run_two_threads(
-    ctl: SimController,
-    session: &mut Bookkeeping<'_>,
-    timing: ForceTiming,
-    warnings: &mut Vec<String>,
+/// Two threads at real-time pace: this one runs the control side, a scoped thread the force
+/// side and the world.
+fn run_two_threads<C, I, W, FC, L, A, P>(
+    mut control: ControlSide<C, I, W>,
+    force: ForceSide<FC, L, A>,
+    world: P,
+    link: LoopLink,
+    opened: &mut Opened<'_>,
     observe: &mut TickObserver<'_>,
-) -> Result<(Simulator, Law, TickRecord), ControllerError> {
-    let (mut control, force, sim, link) = ctl.into_parts();
+) -> Result<(P, Law, TickRecord), ControllerError>
+where
+    C: Clock,
+    I: OrientationSensor,
+    W: WrenchSensor,
+    FC: Clock + Send,
+    L: LoadCell + Send,
+    A: TendonActuator + Send,
+    P: World,
+{
+    let timing = std::mem::take(&mut opened.timing);
+    let Opened { session, warnings, .. } = opened;
     let rt = session.config.realtime;
     // Memory locked once for the process, before either loop starts.
     if rt.lock_memory
@@ -575,12 +647,23 @@ fn run_two_threads(
         let rt_force = &rt;
         let force_handle = std::thread::Builder::new()
             .name("exo-force-1khz".into())
-            .spawn_scoped(scope, move || force_thread(force, sim, link, t0, timing, rt_force))
+            .spawn_scoped(scope, move || force_thread(force, world, link, t0, timing, rt_force))
             .map_err(|_| ControllerError::Thread("cannot start the force-loop thread"))?;
         warnings.extend(crate::realtime::apply(&rt, rt.control_priority, rt.control_cpu, false));
         let period = u64::from(crate::tick::FORCE_STEPS_PER_TICK) * 1_000_000;
         let mut overrun_watch = crate::realtime::OverrunWatch::new(rt.max_consecutive_overruns);
-        let mut k: u64 = 0;
+        // The first tick waits for the force loop's first readings (its thread, or its first
+        // device round trip, may take longer than the half period), at most 100 force periods;
+        // ticks then keep their grid.
+        let waited_from = crate::realtime::monotonic_ns();
+        while !link.readings_published()
+            && !force_handle.is_finished()
+            && crate::realtime::monotonic_ns() < waited_from.max(t0) + 100_000_000
+        {
+            std::thread::sleep(std::time::Duration::from_micros(100));
+        }
+        let first_deadline = t0 + 500_000;
+        let mut k: u64 = crate::realtime::monotonic_ns().saturating_sub(first_deadline).div_ceil(period);
         loop {
             // Half a force period after the force step of the same millisecond.
             let deadline = t0 + k * period + 500_000;
@@ -607,11 +690,11 @@ fn run_two_threads(
             k = next;
         }
         link.request_quit();
-        let (sim, t, w, result) =
+        let (world, t, w, result) =
             force_handle.join().map_err(|_| ControllerError::Thread("the force-loop thread panicked"))?;
         warnings.extend(w);
         session.force_timing = Some(t);
-        result.map(|()| (sim, control.tick().law(), *control.record()))
+        result.map(|()| (world, control.tick().law(), *control.record()))
     })
 }
 
@@ -620,31 +703,42 @@ pub fn run(config: &Config, options: &RunOptions) -> Result<Summary, ControllerE
     run_observed(config, options, &mut |_, _| {})
 }
 
-/// [`run`], handing every tick to `observe` (`exo sim run` prints the hidden truth beside the
-/// controller's estimates with it).
-pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObserver<'_>) -> Result<Summary, ControllerError> {
+/// What a session opens before its loops start and closes after them: the log, IPC, the
+/// bookkeeping and the sample buffers.
+struct Opened<'a> {
+    started: Instant,
+    writer: Option<(Logger, LogWriter)>,
+    session: Bookkeeping<'a>,
+    timing: ForceTiming,
+    warnings: Vec<String>,
+}
+
+/// Opens the log (with `metadata` beside the configuration's), IPC and the bookkeeping of a
+/// session of `config` whose loops start at `origin` s of its clock.
+fn open_session<'a>(
+    config: &'a Config,
+    options: &RunOptions,
+    realtime: bool,
+    joint_names: Vec<String>,
+    metadata: Vec<(String, String)>,
+    mut warnings: Vec<String>,
+) -> Result<Opened<'a>, ControllerError> {
     let started = Instant::now();
-    let gpr = load_gpr(config, options.embedded_model)?;
-    let ctl = SimController::new(config, gpr)?;
-    let pace = options.pace.unwrap_or_else(|| config.pace());
-    let realtime = pace == Pace::Realtime;
     let duration = options.duration_s.unwrap_or(config.run.duration_s);
-    let mut warnings = Vec::new();
     if let Err(e) = crate::realtime::install_signal_handlers() {
         warnings.push(e);
     }
-
     let log_path = options.log_path.clone().unwrap_or_else(|| PathBuf::from(&config.logging.path));
     let logging = config.logging.enabled && !options.no_log;
     if logging {
         check_log_path(&log_path).map_err(|reason| ControllerError::File { path: log_path.clone(), reason })?;
     }
     let writer = if logging {
-        let joint_names = ctl.sim().model().joint_names().map(str::to_owned).collect();
         let mut meta = std::collections::BTreeMap::new();
         meta.insert("device".to_owned(), config.device.name.clone());
         meta.insert("backend".to_owned(), config.device.backend.name().to_owned());
         meta.insert("pace".to_owned(), if realtime { "realtime (two threads)" } else { "fast (lock-step)" }.to_owned());
+        meta.extend(metadata);
         let lo = LogOptions {
             queue_capacity: config.logging.queue_capacity as usize,
             flush_interval: std::time::Duration::from_secs_f64(config.logging.flush_period_s),
@@ -682,11 +776,12 @@ pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObs
     let expected_ticks = ((duration.min(3600.0) + 5.0) * 100.0) as usize + 16;
     let force_samples = if realtime { expected_ticks * 10 } else { expected_ticks };
     let timing = ForceTiming { compute: Vec::with_capacity(force_samples), wake: Vec::with_capacity(if realtime { force_samples } else { 0 }), overruns: 0 };
-    let mut session = Bookkeeping {
+    let session = Bookkeeping {
         config,
         logger,
         ipc,
         realtime,
+        origin: 0.0,
         duration,
         stop_v: config.run.stop_at_fatigue.filter(|&v| v < 1.0),
         time_to_v: None,
@@ -707,19 +802,21 @@ pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObs
         wake: Vec::with_capacity(if realtime { expected_ticks } else { 0 }),
         force_timing: None,
     };
-    let (sim, law, last) = if realtime {
-        run_two_threads(ctl, &mut session, timing, &mut warnings, observe)?
-    } else {
-        let mut ctl = ctl;
-        let mut timing = timing;
-        run_lock_step(&mut ctl, &mut session, &mut timing, observe)?;
-        session.force_timing = Some(timing);
-        let law = ctl.tick().law();
-        let last = *ctl.record();
-        let (_, _, sim, _) = ctl.into_parts();
-        (sim, law, last)
-    };
-    let truth = *sim.truth();
+    Ok(Opened { started, writer, session, timing, warnings })
+}
+
+/// What only the world knows at the end of a session.
+struct WorldEnd {
+    scenario: String,
+    /// Time since the loops started, s.
+    time: f64,
+    true_v: Option<f64>,
+    energy_j: Option<f64>,
+}
+
+/// Closes the log and IPC of a session and sums it up.
+fn close_session(opened: Opened<'_>, options: &RunOptions, law: Law, last: TickRecord, world: WorldEnd) -> Result<Summary, ControllerError> {
+    let Opened { started, writer, mut session, timing: _, mut warnings } = opened;
     let log = match writer {
         // A writer that failed does not cost the session its summary: its error is a warning.
         Some((_, w)) => match w.finish() {
@@ -739,24 +836,19 @@ pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObs
         ipc.shutdown();
     }
     let mut ft = session.force_timing.take().unwrap_or_default();
-    let sim_cfg = config.sim.as_ref();
     let summary = Summary {
-        scenario: format!(
-            "simulated {} ({})",
-            sim_cfg.map_or_else(|| "?".to_owned(), |s| s.subject_spec().id).to_uppercase(),
-            sim_cfg.map_or("?", |s| s.motion.description())
-        ),
+        scenario: world.scenario,
         law: law_name(law),
-        sim_time_s: truth.time,
+        sim_time_s: world.time,
         wall_time_s: started.elapsed().as_secs_f64(),
         time_to_fatigue_s: session.time_to_v,
         stop_fatigue: session.stop_v,
         final_v: last.fatigue,
-        true_v: truth.fatigue,
+        true_v: world.true_v,
         mean_p: if session.p_n > 0 { session.p_sum / session.p_n as f64 } else { 0.0 },
         mean_force: if session.f_n > 0 { session.f_sum / session.f_n as f64 } else { 0.0 },
-        energy_j: truth.actuator.supply_energy,
-        mean_power_w: if truth.time > 0.0 { truth.actuator.supply_energy / truth.time } else { 0.0 },
+        energy_j: world.energy_j,
+        mean_power_w: world.energy_j.map(|e| if world.time > 0.0 { e / world.time } else { 0.0 }),
         ticks: last.tick + 1,
         overruns: session.overruns,
         force_overruns: ft.overruns,
@@ -770,13 +862,92 @@ pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObs
         faults: last.faults,
         log,
         warnings,
-        realtime,
+        realtime: session.realtime,
     };
     if let Some(path) = &options.timing_report {
         std::fs::write(path, timing_report(&summary))
             .map_err(|e| ControllerError::File { path: path.clone(), reason: format!("cannot write the timing report: {e}") })?;
     }
     Ok(summary)
+}
+
+/// [`run`], handing every tick to `observe` (`exo sim run` prints the hidden truth beside the
+/// controller's estimates with it).
+pub fn run_observed(config: &Config, options: &RunOptions, observe: &mut TickObserver<'_>) -> Result<Summary, ControllerError> {
+    let gpr = load_gpr(config, options.embedded_model)?;
+    let ctl = SimController::new(config, gpr)?;
+    let pace = options.pace.unwrap_or_else(|| config.pace());
+    let realtime = pace == Pace::Realtime;
+    let joint_names = ctl.sim().model().joint_names().map(str::to_owned).collect();
+    let mut opened = open_session(config, options, realtime, joint_names, Vec::new(), Vec::new())?;
+    let (sim, law, last) = if realtime {
+        let (control, force, sim, link) = ctl.into_parts();
+        run_two_threads(control, force, sim, link, &mut opened, observe)?
+    } else {
+        let mut ctl = ctl;
+        let mut timing = std::mem::take(&mut opened.timing);
+        run_lock_step(&mut ctl, &mut opened.session, &mut timing, observe)?;
+        opened.session.force_timing = Some(timing);
+        let law = ctl.tick().law();
+        let last = *ctl.record();
+        let (_, _, sim, _) = ctl.into_parts();
+        (sim, law, last)
+    };
+    let truth = *sim.truth();
+    let sim_cfg = config.sim.as_ref();
+    let world = WorldEnd {
+        scenario: format!(
+            "simulated {} ({})",
+            sim_cfg.map_or_else(|| "?".to_owned(), |s| s.subject_spec().id).to_uppercase(),
+            sim_cfg.map_or("?", |s| s.motion.description())
+        ),
+        time: truth.time,
+        true_v: Some(truth.fatigue),
+        energy_j: Some(truth.actuator.supply_energy),
+    };
+    close_session(opened, options, law, last, world)
+}
+
+/// Runs a session of a validated `config` with `device.backend = "hardware"` on its real
+/// devices: opens and identifies every device of `[hardware]` ([`crate::hardware::open`];
+/// every one that does not answer is named in the error), builds the tick and the force loop as
+/// for the simulator, and runs them on two threads at real-time pace (the only pace a real
+/// device has). The devices' identities and the clock's epoch go into the log's metadata.
+pub fn run_hardware(config: &Config, options: &RunOptions) -> Result<Summary, ControllerError> {
+    let hardware = config.hardware.as_ref().ok_or(ControllerError::NoHardware)?;
+    if options.pace == Some(Pace::Fast) {
+        return Err(ControllerError::Pace("a real device runs at real-time pace only"));
+    }
+    let gpr = load_gpr(config, options.embedded_model)?;
+    let model = leg_model(config)?;
+    let joint_names = model.joint_names().map(str::to_owned).collect();
+    let tick = crate::tick::ControlTick::new(&config.tick_settings()?, model, gpr)?;
+    let limits = config.force_limits()?;
+    let force = crate::force_loop::ForceLoop::new(&config.force_loop, &limits, config.checks.max_age())?;
+    // One clock for every device and both loops: samples are stamped on the time base the
+    // staleness checks and the watchdog read.
+    let epoch_ns = crate::realtime::monotonic_ns();
+    let clock = MonotonicClock::new();
+    let devices = crate::hardware::open(hardware, clock).map_err(ControllerError::Devices)?;
+    let mut metadata: Vec<(String, String)> =
+        devices.reports.iter().map(|r| (format!("hardware.{}", r.role), format!("{} on {}", r.identity, r.at))).collect();
+    metadata.push(("clock_epoch_monotonic_ns".to_owned(), epoch_ns.to_string()));
+    let mut opened = open_session(config, options, true, joint_names, metadata, Vec::new())?;
+    let mut control = ControlSide::new(tick, clock, devices.imus, devices.wrench_front, devices.wrench_rear, limits.f_min());
+    control.set_reset_after_estop(config.ipc.reset_after_estop);
+    let force = ForceSide::new(force, clock, devices.load_cell, devices.drive, &limits);
+    let link = LoopLink::new(*control.output());
+    // The session's times count from here; the devices were opened on the same clock before.
+    let origin = clock.now().as_secs_f64();
+    opened.session.origin = origin;
+    let (_, law, last) = run_two_threads(control, force, RealWorld, link, &mut opened, &mut |_, _| {})?;
+    let world = WorldEnd {
+        scenario: format!("{} on its devices", config.device.name),
+        time: last.time_ns as f64 * 1e-9 - origin,
+        true_v: None,
+        energy_j: None,
+    };
+    close_session(opened, options, law, last, world)
 }
 
 /// The loop-timing report (Markdown).

@@ -44,6 +44,16 @@ pub enum ControllerError {
     /// The configuration has no simulated device to build.
     #[error("the configuration has no [sim] section")]
     NoSim,
+    /// The configuration has no real devices to open.
+    #[error("the configuration has no [hardware] section")]
+    NoHardware,
+    /// The pace asked for is not one this device has.
+    #[error("pace: {0}")]
+    Pace(&'static str),
+    /// Devices of `[hardware]` that did not answer at start-up, each with its port and what to
+    /// check.
+    #[error("{}", device_errors(.0))]
+    Devices(Vec<crate::hardware::IdentifyError>),
     /// The leg model.
     #[error("subject.urdf: {0}")]
     Model(#[from] exo_core::model::ModelError),
@@ -81,6 +91,11 @@ pub enum ControllerError {
     },
 }
 
+fn device_errors(errors: &[crate::hardware::IdentifyError]) -> String {
+    let lines: Vec<String> = errors.iter().map(ToString::to_string).collect();
+    format!("{} device(s) did not answer at start-up:\n  {}", errors.len(), lines.join("\n  "))
+}
+
 /// Loads the GPR model the configuration names; `embedded` is the text of the bundled default
 /// model, used instead of the file when the path is the default's.
 pub fn load_gpr(config: &Config, embedded: Option<&str>) -> Result<AnyModel, ControllerError> {
@@ -114,7 +129,7 @@ where
     I: OrientationSensor,
     W: WrenchSensor,
 {
-    let mut frame = SensorFrame { now: clock.now(), ..SensorFrame::default() };
+    let mut frame = SensorFrame::default();
     for (r, imu) in frame.imus.iter_mut().zip(imus.iter_mut()) {
         *r = Reading::from_result(imu.read_orientation());
     }
@@ -131,6 +146,9 @@ where
     frame.wrench_rear = wrench(rear);
     frame.load_cell = force.load_cell;
     frame.actuator = force.actuator;
+    // The tick's time after the reads: a real driver stamps what it reads during the read, and
+    // a sample stamped after `now` would be future-dated.
+    frame.now = clock.now();
     frame
 }
 
@@ -402,7 +420,7 @@ impl<C: Clock, L: LoadCell, A: TendonActuator> ForceSide<C, L, A> {
         let started = Instant::now();
         let now = self.clock.now();
         let output = self.guarded_output(link, now);
-        self.force.step(now, &mut self.load_cell, &mut self.actuator, &output);
+        self.force.step(&self.clock, &mut self.load_cell, &mut self.actuator, &output);
         link.publish_readings(self.force.readings());
         link.report_faults(self.force.take_faults());
         self.compute = started.elapsed().as_secs_f64();

@@ -19,6 +19,7 @@
 
 pub mod loopback;
 pub mod slcan;
+pub mod split;
 #[cfg(feature = "socketcan")]
 pub mod socketcan;
 

@@ -895,6 +895,12 @@ impl<S: ByteStream> SlcanBus<S> {
         (self.stream, result)
     }
 
+    /// Closes the channel (`C`) without waiting for the reply and keeps the stream (the
+    /// shutdown path of an owner that cannot give the bus up by value).
+    pub fn close_channel(&mut self) -> io::Result<()> {
+        self.stream.write_all(Command::Close.bytes())
+    }
+
     /// Asks for the status flags (`F`) without waiting: the reply is read by `try_recv`, which
     /// updates [`SlcanBus::status`] and reports bus-off.
     pub fn request_status(&mut self) -> Result<(), CanError> {

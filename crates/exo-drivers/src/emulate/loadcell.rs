@@ -33,25 +33,25 @@ pub trait LoadCellOutput {
 pub struct LineOutput<S> {
     stream: Option<S>,
     format: LineFormat,
+    /// Lines the host did not take in time (not reading), dropped.
+    pub dropped: u64,
 }
 
 impl<S: ByteStream> LineOutput<S> {
     /// Lines in `format` on `stream`.
     pub fn new(stream: S, format: LineFormat) -> Self {
-        Self { stream: Some(stream), format }
+        Self { stream: Some(stream), format, dropped: 0 }
     }
 }
 
 impl<S: ByteStream> LoadCellOutput for LineOutput<S> {
     fn send(&mut self, raw: f64) -> Result<(), EmulatorError> {
         let line = self.format.encode(raw);
-        self.stream.as_mut().ok_or(EmulatorError::Unplugged)?.write_all(line.as_bytes())?;
-        Ok(())
+        super::write_or_drop(self.stream.as_mut().ok_or(EmulatorError::Unplugged)?, line.as_bytes(), &mut self.dropped)
     }
 
     fn send_garbage(&mut self, bytes: &[u8]) -> Result<(), EmulatorError> {
-        self.stream.as_mut().ok_or(EmulatorError::Unplugged)?.write_all(bytes)?;
-        Ok(())
+        super::write_or_drop(self.stream.as_mut().ok_or(EmulatorError::Unplugged)?, bytes, &mut self.dropped)
     }
 
     /// Drops the stream (a pseudo-terminal's other end reads a hang-up).

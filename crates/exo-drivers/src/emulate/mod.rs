@@ -136,6 +136,24 @@ pub struct ConfigError {
     pub expected: &'static str,
 }
 
+/// Writes `bytes`, or drops them when the host does not take them in time (a full pty or
+/// serial buffer: nobody is reading), counting them in `dropped`: a device's output does not
+/// wait for its host. Other errors (the host end closed) are errors.
+pub(crate) fn write_or_drop(
+    stream: &mut impl crate::ByteStream,
+    bytes: &[u8],
+    dropped: &mut u64,
+) -> Result<(), EmulatorError> {
+    match stream.write_all(bytes) {
+        Ok(()) => Ok(()),
+        Err(e) if matches!(e.kind(), io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock) => {
+            *dropped += 1;
+            Ok(())
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
 /// A polled device emulator.
 pub trait Emulate {
     /// Does what is due at `now` without waiting: answers what arrived, sends what is due.

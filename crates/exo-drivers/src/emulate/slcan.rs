@@ -72,6 +72,8 @@ pub struct SlcanAdapterStats {
     pub frames_to_bus: u64,
     /// Frames from the bus sent to the host.
     pub frames_to_host: u64,
+    /// Replies and frames the host did not take in time (not reading), dropped.
+    pub dropped: u64,
 }
 
 /// An emulated SLCAN adapter: see the [module documentation](self).
@@ -162,8 +164,7 @@ impl<S: ByteStream, B: CanBus> SlcanAdapterEmulator<S, B> {
         if bytes == BEL {
             self.stats.refused += 1;
         }
-        self.stream.as_mut().ok_or(EmulatorError::Unplugged)?.write_all(bytes)?;
-        Ok(())
+        super::write_or_drop(self.stream.as_mut().ok_or(EmulatorError::Unplugged)?, bytes, &mut self.stats.dropped)
     }
 
     fn status_flags(&self) -> StatusFlags {

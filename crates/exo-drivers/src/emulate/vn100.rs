@@ -93,6 +93,8 @@ pub struct Vn100EmulatorStats {
     pub ascii_sent: u64,
     /// Binary packets sent.
     pub binary_sent: u64,
+    /// Messages the host did not take in time (not reading), dropped.
+    pub dropped: u64,
 }
 
 /// An emulated VN-100: see the [module documentation](self).
@@ -207,12 +209,14 @@ impl<S: ByteStream, M: Source<Measurement>> Vn100Emulator<S, M> {
             let at = if binary { bytes.len() - 1 } else { bytes.len().saturating_sub(3) };
             bytes[at] = if binary { bytes[at] ^ 0x5A } else { corrupt_hex_digit(bytes[at]) };
         }
+        let mut dropped = self.stats.dropped;
         let stream = self.stream()?;
         if !garbage.is_empty() {
-            stream.write_all(&garbage)?;
+            super::write_or_drop(stream, &garbage, &mut dropped)?;
         }
-        stream.write_all(&bytes)?;
-        Ok(())
+        let result = super::write_or_drop(stream, &bytes, &mut dropped);
+        self.stats.dropped = dropped;
+        result
     }
 
     fn error(&mut self, error: DeviceError) -> Result<(), EmulatorError> {
@@ -417,7 +421,9 @@ impl<S: ByteStream, M: Source<Measurement>> Emulate for Vn100Emulator<S, M> {
     fn poll(&mut self, now: Duration) -> Result<(), EmulatorError> {
         let garbage = self.garbage.take();
         if !garbage.is_empty() {
-            self.stream()?.write_all(&garbage)?;
+            let mut dropped = self.stats.dropped;
+            super::write_or_drop(self.stream()?, &garbage, &mut dropped)?;
+            self.stats.dropped = dropped;
         }
         self.read_commands()?;
         if self.faults.silent {

@@ -1,5 +1,6 @@
-//! Start-up identification: every device of a `[hardware]` configuration opened through its
-//! driver, asked who it is, and closed again, each within a bounded time.
+//! Opening the devices of a `[hardware]` configuration through their drivers, each asked who
+//! it is within a bounded time: [`open`] keeps them for a session ([`HardwareDevices`]),
+//! [`identify`] (`exo-controller --check-config`) closes them again.
 //!
 //! ```text
 //! imu <role>    serial port --> Vn100::start ($VNASY,0; registers 1, 3, 4; output; $VNASY,1)
@@ -12,7 +13,9 @@
 //! ```
 //!
 //! Nothing here can move the drum: the one frame the drive receives is "exit motor mode",
-//! which turns its bridge off (the frame `exo hw probe ak` sends, for the same reason). The
+//! which turns its bridge off (the frame `exo hw probe ak` sends, for the same reason); a
+//! session's first force-loop command enters motor mode. A load cell on the actuator's bus gets
+//! its frames through [`split`], so neither driver swallows the other's. The
 //! VN-100's output is configured in its volatile registers only. Every device is tried, so one
 //! start-up names every device that does not answer; each error names the device's role, its
 //! port or address and what to check.
@@ -21,14 +24,15 @@ use std::net::{SocketAddr, ToSocketAddrs};
 use std::time::{Duration, Instant};
 
 use exo_drivers::SerialPort;
-use exo_drivers::ak::{self, AkConfig, AkErrorCode, MitReply};
+use exo_drivers::ak::{self, AkActuator, AkConfig, AkError, AkErrorCode, MitReply};
 use exo_drivers::can::slcan::{SlcanBus, SlcanError, SlcanSettings};
+use exo_drivers::can::split::{BusPort, SplitRule, split};
 use exo_drivers::can::{CanBus, CanError};
 use exo_drivers::loadcell::{CanLoadCell, CanLoadCellConfig, LoadCellError, SerialLoadCell, SerialLoadCellConfig};
 use exo_drivers::netft::{NetFt, NetFtConfig, NetFtError, RdtStatus};
 use exo_drivers::serial::SerialError;
 use exo_drivers::vn100::{AsyncMode, BinaryOutput, CommonFields, OutputSettings, Vn100, Vn100Error, Vn100Settings};
-use exo_hal::{Error as _, ErrorKind, LoadCell, MonotonicClock};
+use exo_hal::{Error as _, ErrorKind, ErrorType, LoadCell, MonotonicClock};
 
 use super::settings::{
     ActuatorBus, ActuatorSettings, HardwareSettings, ImuRole, ImuSettings, LoadCellSettings, LoadCellSource,
@@ -116,6 +120,9 @@ pub enum IdentifyProblem {
     /// The load cell failed.
     #[error("{0}")]
     LoadCell(#[source] LoadCellError),
+    /// The drive's driver refused its settings.
+    #[error("{0}")]
+    Drive(#[source] AkError),
     /// The device said nothing within the wait.
     #[error("{what} within {} ms", waited.as_millis())]
     Silent {
@@ -142,30 +149,216 @@ pub struct IdentifyError {
     pub check: String,
 }
 
-/// Identifies every device of `hardware`, in the order IMUs (thigh, calf, rear shoe, front
-/// shoe), wrench sensors (front, rear), actuator, load cell; one result per device.
-pub fn identify(hardware: &HardwareSettings) -> Vec<Result<DeviceReport, IdentifyError>> {
-    let mut out = Vec::with_capacity(8);
-    for (role, imu) in hardware.imus.iter() {
-        out.push(identify_imu(role, imu));
-    }
-    for (role, wrench) in hardware.wrench.iter() {
-        out.push(identify_wrench(role, wrench));
-    }
-    let (actuator, can_cell) = identify_bus(&hardware.actuator, &hardware.load_cell);
-    out.push(actuator);
-    match (&hardware.load_cell.source, can_cell) {
-        (_, Some(cell)) => out.push(cell),
-        (LoadCellSource::Serial { port, baud, format: _ }, None) => {
-            out.push(identify_serial_load_cell(&hardware.load_cell, port, *baud));
-        }
-        // The bus identification always answers for a CAN load cell.
-        (LoadCellSource::Can(_), None) => {}
-    }
-    out
+/// The CAN bus the actuator is on: an SLCAN adapter on a serial port, or a SocketCAN interface.
+/// Dropping it closes an SLCAN adapter's channel (best effort).
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum HardwareBus {
+    /// A Lawicel serial-line adapter.
+    Slcan(SlcanBus<SerialPort>),
+    /// A Linux SocketCAN interface.
+    #[cfg(feature = "socketcan")]
+    SocketCan(exo_drivers::can::socketcan::SocketCanBus),
 }
 
-fn identify_imu(role: ImuRole, imu: &ImuSettings) -> Result<DeviceReport, IdentifyError> {
+impl CanBus for HardwareBus {
+    fn send(&mut self, frame: &exo_drivers::can::CanFrame) -> Result<(), CanError> {
+        match self {
+            Self::Slcan(bus) => bus.send(frame),
+            #[cfg(feature = "socketcan")]
+            Self::SocketCan(bus) => bus.send(frame),
+        }
+    }
+
+    fn try_recv(&mut self) -> Result<Option<exo_drivers::can::CanFrame>, CanError> {
+        match self {
+            Self::Slcan(bus) => bus.try_recv(),
+            #[cfg(feature = "socketcan")]
+            Self::SocketCan(bus) => bus.try_recv(),
+        }
+    }
+}
+
+impl Drop for HardwareBus {
+    fn drop(&mut self) {
+        #[allow(irrefutable_let_patterns)]
+        if let Self::Slcan(bus) = self {
+            // The adapter also closes the channel when its port closes.
+            let _ = bus.close_channel();
+        }
+    }
+}
+
+/// The actuator's end of the bus (the load cell's, when it is on the same bus, is the other).
+pub type DriveBus = BusPort<HardwareBus>;
+/// A VN-100 on a serial port.
+pub type HardwareImu = Vn100<SerialPort, MonotonicClock>;
+/// A Net F/T under the shoe.
+pub type HardwareWrench = NetFt<MonotonicClock>;
+/// The AK drive in MIT mode.
+pub type HardwareDrive = AkActuator<DriveBus, MonotonicClock>;
+
+/// The cable's load cell: text lines on a serial port, or a field of a frame on the actuator's
+/// bus.
+#[derive(Debug)]
+pub enum HardwareLoadCell {
+    /// An amplifier printing lines.
+    Serial(SerialLoadCell<SerialPort, MonotonicClock>),
+    /// An amplifier on the actuator's CAN bus.
+    Can(CanLoadCell<DriveBus, MonotonicClock>),
+}
+
+impl ErrorType for HardwareLoadCell {
+    type Error = LoadCellError;
+}
+
+impl LoadCell for HardwareLoadCell {
+    fn read_force(&mut self) -> Result<exo_hal::Stamped<f64>, LoadCellError> {
+        match self {
+            Self::Serial(cell) => cell.read_force(),
+            Self::Can(cell) => cell.read_force(),
+        }
+    }
+}
+
+/// Every device of a `[hardware]` configuration, open and answering: what a session runs on.
+#[derive(Debug)]
+pub struct HardwareDevices {
+    /// The four VN-100s, thigh, calf, rear shoe, front shoe (the IMU layout's order).
+    pub imus: [HardwareImu; 4],
+    /// The wrench sensor under the shoe's front part (streaming).
+    pub wrench_front: HardwareWrench,
+    /// The wrench sensor under the shoe's rear part (streaming).
+    pub wrench_rear: HardwareWrench,
+    /// The drive (not in motor mode yet: its first command enters it).
+    pub drive: HardwareDrive,
+    /// The load cell.
+    pub load_cell: HardwareLoadCell,
+    /// What each device said about itself, in the order of [`identify`].
+    pub reports: Vec<DeviceReport>,
+}
+
+/// Opens every device of `hardware` for a session, each stamping its samples with `clock`:
+/// the IMUs configured and streaming, the Net F/Ts streaming (a first record received), the
+/// drive asked for its state (one "exit motor mode" frame) and left out of motor mode, a first
+/// load-cell reading. `Err` lists every device that did not answer (the others are closed).
+pub fn open(hardware: &HardwareSettings, clock: MonotonicClock) -> Result<HardwareDevices, Vec<IdentifyError>> {
+    let (results, devices) = open_all(hardware, clock, LoadCellTimeout::Session);
+    match devices {
+        Some(devices) => Ok(devices),
+        None => Err(results.into_iter().filter_map(Result::err).collect()),
+    }
+}
+
+/// Identifies every device of `hardware`, in the order IMUs (thigh, calf, rear shoe, front
+/// shoe), wrench sensors (front, rear), actuator, load cell; one result per device. Every
+/// device is closed again (the Net F/T streams stopped).
+pub fn identify(hardware: &HardwareSettings) -> Vec<Result<DeviceReport, IdentifyError>> {
+    let (mut results, devices) = open_all(hardware, MonotonicClock::new(), LoadCellTimeout::Identify);
+    if let Some(mut devices) = devices {
+        for (role, netft) in
+            [(WrenchRole::Front, &mut devices.wrench_front), (WrenchRole::Rear, &mut devices.wrench_rear)]
+        {
+            if let Err(e) = netft.stop() {
+                let at = netft.config().sensor.to_string();
+                let index = results.iter().position(|r| r.as_ref().is_ok_and(|d| d.role == DeviceRole::Wrench(role)));
+                if let Some(i) = index {
+                    results[i] = Err(IdentifyError {
+                        role: DeviceRole::Wrench(role),
+                        at,
+                        problem: Box::new(IdentifyProblem::NetFt(e)),
+                        check: "that the sensor's RDT server accepts the stop request".into(),
+                    });
+                }
+            }
+        }
+    }
+    results
+}
+
+/// The staleness limit of the load cell: generous while it is identified (the first line may
+/// take a while), the driver's default in a session (the tick's checks judge age anyway).
+#[derive(Debug, Clone, Copy)]
+enum LoadCellTimeout {
+    Identify,
+    Session,
+}
+
+impl LoadCellTimeout {
+    fn duration(self) -> Duration {
+        match self {
+            Self::Identify => LOAD_CELL_STALE,
+            Self::Session => SESSION_LOAD_CELL_STALE,
+        }
+    }
+}
+
+/// Staleness limit of the load cell in a session.
+const SESSION_LOAD_CELL_STALE: Duration = Duration::from_millis(20);
+
+/// One result per device and, when all answered, the devices.
+fn open_all(
+    hardware: &HardwareSettings,
+    clock: MonotonicClock,
+    cell_timeout: LoadCellTimeout,
+) -> (Vec<Result<DeviceReport, IdentifyError>>, Option<HardwareDevices>) {
+    let mut results = Vec::with_capacity(8);
+    let mut imus = Vec::with_capacity(4);
+    for (role, imu) in hardware.imus.iter() {
+        results.push(open_imu(role, imu, clock).map(|(device, report)| {
+            imus.push(device);
+            report
+        }));
+    }
+    let mut wrenches = Vec::with_capacity(2);
+    for (role, wrench) in hardware.wrench.iter() {
+        results.push(open_wrench(role, wrench, clock).map(|(device, report)| {
+            wrenches.push(device);
+            report
+        }));
+    }
+    let (drive, cell) = open_bus(&hardware.actuator, &hardware.load_cell, clock, cell_timeout);
+    let cell = match (&hardware.load_cell.source, cell) {
+        (_, Some(cell)) => cell,
+        (LoadCellSource::Serial { port, baud, format: _ }, None) => {
+            open_serial_load_cell(&hardware.load_cell, port, *baud, clock, cell_timeout)
+        }
+        (LoadCellSource::Can(_), None) => Err(IdentifyError {
+            role: DeviceRole::LoadCell,
+            at: "the actuator's bus".into(),
+            problem: Box::new(IdentifyProblem::Silent { waited: Duration::ZERO, what: "the bus did not open" }),
+            check: "the actuator's bus".into(),
+        }),
+    };
+    let (drive, drive_report) = match drive {
+        Ok((d, r)) => (Some(d), Ok(r)),
+        Err(e) => (None, Err(e)),
+    };
+    results.push(drive_report);
+    let (cell, cell_report) = match cell {
+        Ok((c, r)) => (Some(c), Ok(r)),
+        Err(e) => (None, Err(e)),
+    };
+    results.push(cell_report);
+    let devices = match (<[HardwareImu; 4]>::try_from(imus), <[HardwareWrench; 2]>::try_from(wrenches), drive, cell) {
+        (Ok(imus), Ok([wrench_front, wrench_rear]), Some(drive), Some(load_cell)) => Some(HardwareDevices {
+            imus,
+            wrench_front,
+            wrench_rear,
+            drive,
+            load_cell,
+            reports: results.iter().filter_map(|r| r.as_ref().ok().cloned()).collect(),
+        }),
+        _ => None,
+    };
+    (results, devices)
+}
+
+fn open_imu(
+    role: ImuRole,
+    imu: &ImuSettings,
+    clock: MonotonicClock,
+) -> Result<(HardwareImu, DeviceReport), IdentifyError> {
     let key = format!("hardware.imus.{}", role.key());
     let fail = |problem| IdentifyError {
         role: DeviceRole::Imu(role),
@@ -188,21 +381,26 @@ fn identify_imu(role: ImuRole, imu: &ImuSettings) -> Result<DeviceReport, Identi
             .union(CommonFields::ACCEL),
     });
     settings.checksum = imu.checksum.mode();
-    let device = Vn100::start(port, MonotonicClock::new(), settings).map_err(|e| fail(IdentifyProblem::Vn100(e)))?;
+    let device = Vn100::start(port, clock, settings).map_err(|e| fail(IdentifyProblem::Vn100(e)))?;
     let Some(info) = device.info() else {
         return Err(fail(IdentifyProblem::Silent {
             waited: Duration::ZERO,
             what: "no model, serial number and firmware",
         }));
     };
-    Ok(DeviceReport {
+    let report = DeviceReport {
         role: DeviceRole::Imu(role),
         identity: format!("{} serial {} firmware {}", info.model, info.serial_number, info.firmware),
         at: imu.port.clone(),
-    })
+    };
+    Ok((device, report))
 }
 
-fn identify_wrench(role: WrenchRole, wrench: &WrenchSettings) -> Result<DeviceReport, IdentifyError> {
+fn open_wrench(
+    role: WrenchRole,
+    wrench: &WrenchSettings,
+    clock: MonotonicClock,
+) -> Result<(HardwareWrench, DeviceReport), IdentifyError> {
     let address = wrench.parsed_address();
     let at = address.as_ref().map_or_else(|| wrench.address.clone(), ToString::to_string);
     let port = match &address {
@@ -240,7 +438,7 @@ fn identify_wrench(role: WrenchRole, wrench: &WrenchSettings) -> Result<DeviceRe
         (true, true) => SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, 0)),
         (true, false) => SocketAddr::from((std::net::Ipv6Addr::UNSPECIFIED, 0)),
     };
-    let mut netft = NetFt::connect(config, MonotonicClock::new()).map_err(|e| fail(IdentifyProblem::NetFt(e)))?;
+    let mut netft = NetFt::connect(config, clock).map_err(|e| fail(IdentifyProblem::NetFt(e)))?;
     let started = Instant::now();
     let record = loop {
         netft.poll().map_err(|e| fail(IdentifyProblem::NetFt(e)))?;
@@ -248,8 +446,8 @@ fn identify_wrench(role: WrenchRole, wrench: &WrenchSettings) -> Result<DeviceRe
             break record.value;
         }
         if started.elapsed() > DEVICE_WAIT {
-            // Best effort: the sensor may be there and merely slow.
-            let _ = netft.stop();
+            // Dropping the driver asks the sensor to stop (best effort: it may be there and
+            // merely slow).
             return Err(fail(IdentifyProblem::Silent {
                 waited: DEVICE_WAIT,
                 what: "RDT start sent, no record came back",
@@ -257,25 +455,29 @@ fn identify_wrench(role: WrenchRole, wrench: &WrenchSettings) -> Result<DeviceRe
         }
         std::thread::sleep(Duration::from_millis(1));
     };
-    netft.stop().map_err(|e| fail(IdentifyProblem::NetFt(e)))?;
     let w = netft.config().scale.wrench(&record);
     let status = RdtStatus(record.status);
     let severity = status.summary();
-    Ok(DeviceReport {
+    let report = DeviceReport {
         role: DeviceRole::Wrench(role),
         identity: format!(
             "Net F/T streaming, force {:.3} {:.3} {:.3} N, torque {:.4} {:.4} {:.4} N m, status {:#010x} ({severity})",
             w[0], w[1], w[2], w[3], w[4], w[5], record.status
         ),
         at,
-    })
+    };
+    Ok((netft, report))
 }
 
+type Opened<T> = Result<(T, DeviceReport), IdentifyError>;
+
 /// The actuator, and the load cell when it is a field on the actuator's bus (`Some` then).
-fn identify_bus(
+fn open_bus(
     actuator: &ActuatorSettings,
     cell: &LoadCellSettings,
-) -> (Result<DeviceReport, IdentifyError>, Option<Result<DeviceReport, IdentifyError>>) {
+    clock: MonotonicClock,
+    cell_timeout: LoadCellTimeout,
+) -> (Opened<HardwareDrive>, Option<Opened<HardwareLoadCell>>) {
     let at = match &actuator.bus {
         ActuatorBus::Slcan { port, .. } => format!("{port} (SLCAN, CAN at {})", actuator.bitrate),
         ActuatorBus::SocketCan { interface } => format!("SocketCAN {interface}"),
@@ -301,46 +503,75 @@ fn identify_bus(
         };
         (Err(error), cell_error)
     };
-    match &actuator.bus {
+    let bus = match &actuator.bus {
         ActuatorBus::Slcan { port, serial_baud } => {
             let serial = match SerialPort::open(port, *serial_baud) {
                 Ok(serial) => serial,
                 Err(e) => return bus_failed(IdentifyProblem::Serial(e)),
             };
             let settings = SlcanSettings::new(actuator.bitrate.0).named(port.as_str());
-            let mut bus = match SlcanBus::open_with(serial, settings) {
-                Ok(bus) => bus,
+            match SlcanBus::open_with(serial, settings) {
+                Ok(bus) => HardwareBus::Slcan(bus),
                 Err(e) => return bus_failed(IdentifyProblem::Slcan(e)),
-            };
-            let results = identify_on_bus(&mut bus, &at, actuator, cell);
-            // Closing the channel is best effort: the adapter closes it when the port closes.
-            let _ = bus.close();
-            results
+            }
         }
         ActuatorBus::SocketCan { interface } => {
             #[cfg(feature = "socketcan")]
             {
                 match exo_drivers::can::socketcan::SocketCanBus::open(interface) {
-                    Ok(mut bus) => identify_on_bus(&mut bus, &at, actuator, cell),
-                    Err(e) => bus_failed(IdentifyProblem::SocketCan(e)),
+                    Ok(bus) => HardwareBus::SocketCan(bus),
+                    Err(e) => return bus_failed(IdentifyProblem::SocketCan(e)),
                 }
             }
             #[cfg(not(feature = "socketcan"))]
             {
                 let _ = interface;
-                bus_failed(IdentifyProblem::SocketCanNotBuilt)
+                return bus_failed(IdentifyProblem::SocketCanNotBuilt);
             }
         }
-    }
+    };
+    on_bus(bus, &at, actuator, cell, clock, cell_timeout)
 }
 
-fn identify_on_bus(
-    bus: &mut impl CanBus,
+fn on_bus(
+    mut bus: HardwareBus,
     at: &str,
     actuator: &ActuatorSettings,
     cell: &LoadCellSettings,
-) -> (Result<DeviceReport, IdentifyError>, Option<Result<DeviceReport, IdentifyError>>) {
-    let drive = identify_drive(bus, at, actuator);
+    clock: MonotonicClock,
+    cell_timeout: LoadCellTimeout,
+) -> (Opened<HardwareDrive>, Option<Opened<HardwareLoadCell>>) {
+    let drive_fail = |problem| IdentifyError {
+        role: DeviceRole::Actuator,
+        at: at.to_owned(),
+        problem: Box::new(problem),
+        check: format!(
+            "the drive's power and CAN id (hardware.actuator.motor_id = {}), CAN-H/CAN-L wiring, 120 ohm \
+             termination at both ends, hardware.actuator.bitrate and hardware.actuator.firmware",
+            actuator.motor_id
+        ),
+    };
+    let config = actuator.ak_config();
+    let report = match &config {
+        Some(config) => {
+            ask_drive(&mut bus, config).map(|reply| drive_report(&reply, actuator, config, at)).map_err(drive_fail)
+        }
+        None => {
+            Err(drive_fail(IdentifyProblem::Silent { waited: Duration::ZERO, what: "no MIT ranges for the model" }))
+        }
+    };
+    let rule = match &cell.source {
+        LoadCellSource::Can(field) => Some(SplitRule { id: field.id, extended: field.extended }),
+        LoadCellSource::Serial { .. } => None,
+    };
+    let (drive_port, cell_port) = split(bus, rule);
+    let drive = report.and_then(|report| {
+        let config = config.ok_or_else(|| {
+            drive_fail(IdentifyProblem::Silent { waited: Duration::ZERO, what: "no MIT ranges for the model" })
+        })?;
+        let drive = AkActuator::new(drive_port, clock, config).map_err(|e| drive_fail(IdentifyProblem::Drive(e)))?;
+        Ok((drive, report))
+    });
     let cell = match &cell.source {
         LoadCellSource::Can(field) => {
             let at = format!("the actuator's bus, {at}");
@@ -349,16 +580,22 @@ fn identify_on_bus(
                  amplifier is on the actuator's bus at hardware.actuator.bitrate",
                 field.id, field.offset, field.width
             );
-            let config = CanLoadCellConfig { field: field.field(), scaling: cell.scaling(), timeout: LOAD_CELL_STALE };
-            let reading = CanLoadCell::new(&mut *bus, MonotonicClock::new(), config)
-                .map_err(IdentifyProblem::LoadCell)
-                .and_then(|mut c| first_reading(&mut c));
-            Some(match reading {
-                Ok(newtons) => Ok(DeviceReport {
-                    role: DeviceRole::LoadCell,
-                    identity: format!("{newtons:.3} N (CAN id {:#x})", field.id),
-                    at,
-                }),
+            let config =
+                CanLoadCellConfig { field: field.field(), scaling: cell.scaling(), timeout: cell_timeout.duration() };
+            let opened =
+                CanLoadCell::new(cell_port, clock, config).map_err(IdentifyProblem::LoadCell).and_then(|mut c| {
+                    let newtons = first_reading(&mut c)?;
+                    Ok((HardwareLoadCell::Can(c), newtons))
+                });
+            Some(match opened {
+                Ok((c, newtons)) => Ok((
+                    c,
+                    DeviceReport {
+                        role: DeviceRole::LoadCell,
+                        identity: format!("{newtons:.3} N (CAN id {:#x})", field.id),
+                        at,
+                    },
+                )),
                 Err(problem) => {
                     Err(IdentifyError { role: DeviceRole::LoadCell, at, problem: Box::new(problem), check })
                 }
@@ -369,21 +606,7 @@ fn identify_on_bus(
     (drive, cell)
 }
 
-fn identify_drive(bus: &mut impl CanBus, at: &str, actuator: &ActuatorSettings) -> Result<DeviceReport, IdentifyError> {
-    let fail = |problem| IdentifyError {
-        role: DeviceRole::Actuator,
-        at: at.to_owned(),
-        problem: Box::new(problem),
-        check: format!(
-            "the drive's power and CAN id (hardware.actuator.motor_id = {}), CAN-H/CAN-L wiring, 120 ohm \
-             termination at both ends, hardware.actuator.bitrate and hardware.actuator.firmware",
-            actuator.motor_id
-        ),
-    };
-    let Some(config) = actuator.ak_config() else {
-        return Err(fail(IdentifyProblem::Silent { waited: Duration::ZERO, what: "no MIT ranges for the model" }));
-    };
-    let reply = ask_drive(bus, &config).map_err(fail)?;
+fn drive_report(reply: &MitReply, actuator: &ActuatorSettings, config: &AkConfig, at: &str) -> DeviceReport {
     let temperature = match reply.temperature_raw {
         Some(raw) => format!("{:.0} degC", f64::from(raw) + config.temperature_offset),
         None => "not reported".to_owned(),
@@ -392,7 +615,7 @@ fn identify_drive(bus: &mut impl CanBus, at: &str, actuator: &ActuatorSettings) 
         Some(code) => format!("{code} ({:?})", AkErrorCode::from_code(code)),
         None => "not reported".to_owned(),
     };
-    Ok(DeviceReport {
+    DeviceReport {
         role: DeviceRole::Actuator,
         identity: format!(
             "AK drive id {} ({}, {} firmware) position {:.4} rad temperature {temperature} error {error}, at rest",
@@ -402,7 +625,7 @@ fn identify_drive(bus: &mut impl CanBus, at: &str, actuator: &ActuatorSettings) 
             reply.position
         ),
         at: at.to_owned(),
-    })
+    }
 }
 
 /// "Exit motor mode" to the drive, and its reply within [`DEVICE_WAIT`] ([`ak::ask_state`]).
@@ -412,7 +635,13 @@ fn ask_drive(bus: &mut impl CanBus, config: &AkConfig) -> Result<MitReply, Ident
         .ok_or(IdentifyProblem::Silent { waited: DEVICE_WAIT, what: "no reply to \"exit motor mode\"" })
 }
 
-fn identify_serial_load_cell(cell: &LoadCellSettings, port: &str, baud: u32) -> Result<DeviceReport, IdentifyError> {
+fn open_serial_load_cell(
+    cell: &LoadCellSettings,
+    port: &str,
+    baud: u32,
+    clock: MonotonicClock,
+    cell_timeout: LoadCellTimeout,
+) -> Opened<HardwareLoadCell> {
     let fail = |problem| IdentifyError {
         role: DeviceRole::LoadCell,
         at: port.to_owned(),
@@ -426,18 +655,20 @@ fn identify_serial_load_cell(cell: &LoadCellSettings, port: &str, baud: u32) -> 
         return Err(fail(IdentifyProblem::Silent { waited: Duration::ZERO, what: "not a serial load cell" }));
     };
     let stream = SerialPort::open(port, baud).map_err(|e| fail(IdentifyProblem::Serial(e)))?;
-    let config = SerialLoadCellConfig { format: format.clone(), scaling: cell.scaling(), timeout: LOAD_CELL_STALE };
-    let mut reader =
-        SerialLoadCell::new(stream, MonotonicClock::new(), config).map_err(|e| fail(IdentifyProblem::LoadCell(e)))?;
+    let config =
+        SerialLoadCellConfig { format: format.clone(), scaling: cell.scaling(), timeout: cell_timeout.duration() };
+    let mut reader = SerialLoadCell::new(stream, clock, config).map_err(|e| fail(IdentifyProblem::LoadCell(e)))?;
     let newtons = first_reading(&mut reader).map_err(fail)?;
-    Ok(DeviceReport {
+    let report = DeviceReport {
         role: DeviceRole::LoadCell,
         identity: format!("{newtons:.3} N (text lines)"),
         at: port.to_owned(),
-    })
+    };
+    Ok((HardwareLoadCell::Serial(reader), report))
 }
 
-/// The first reading within [`DEVICE_WAIT`], N; an error other than "nothing yet" ends the wait.
+/// The first reading within [`DEVICE_WAIT`], N; an error other than "nothing yet" (or stale:
+/// the first line may come late) ends the wait.
 fn first_reading(cell: &mut impl LoadCell<Error = LoadCellError>) -> Result<f64, IdentifyProblem> {
     let started = Instant::now();
     while started.elapsed() < DEVICE_WAIT {

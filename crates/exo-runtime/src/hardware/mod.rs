@@ -12,10 +12,14 @@
 //! Implements no equation; the devices feed eqs 1-6 of the MFAC paper (IMUs: eq 1, wrench
 //! sensors: eq 2, load cell: eq 6) and receive eq 30's force through the force loop.
 
+pub mod emulate;
 mod identify;
 mod settings;
 
-pub use identify::{DEVICE_WAIT, DeviceReport, DeviceRole, IdentifyError, IdentifyProblem, identify};
+pub use identify::{
+    DEVICE_WAIT, DeviceReport, DeviceRole, DriveBus, HardwareBus, HardwareDevices, HardwareDrive, HardwareImu,
+    HardwareLoadCell, HardwareWrench, IdentifyError, IdentifyProblem, identify, open,
+};
 pub use settings::{
     ActuatorBus, ActuatorFirmware, ActuatorModel, ActuatorSettings, ByteOrder, CanBitrate, CanFieldSettings,
     HardwareSettings, HardwareSettingsError, ImuChecksum, ImuRole, ImuSet, ImuSettings, LoadCellSettings,
