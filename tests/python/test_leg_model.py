@@ -153,3 +153,41 @@ def test_scale_urdf_refuses_bad_bodies(template_urdf):
         exo.scale_urdf(template_urdf.read_text(), height=0.5, mass=70.0)
     with pytest.raises(ValueError, match=r"mass_kg = nan|mass_kg = NaN"):
         exo.scale_urdf(template_urdf.read_text(), height=1.8, mass=float("nan"))
+
+
+def _pin_model(template_urdf, gravity):
+    pm = pin.buildModelFromUrdf(str(template_urdf))
+    pm.gravity.linear = np.asarray(gravity, dtype=float)
+    return pm, pm.createData()
+
+
+def test_dynamics_agree_with_pinocchio_crba_rnea_aba(template_urdf):
+    model = exo.LegModel.from_urdf(template_urdf)
+    g = np.array([0.3, -9.6, 1.2])
+    pm, pd = _pin_model(template_urdf, g)
+    # Pinocchio's q order by joint name; exo's joint_names order for exo.
+    pin_names = [pm.names[i] for i in range(1, pm.njoints)]
+    perm = [pin_names.index(name) for name in model.joint_names]
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        q, v, a = (rng.uniform(-1.0, 1.0, model.nq) for _ in range(3))
+        qp, vp, ap = (np.zeros(model.nq) for _ in range(3))
+        qp[perm], vp[perm], ap[perm] = q, v, a
+        m_pin = pin.crba(pm, pd, qp)
+        m_pin = np.triu(m_pin) + np.triu(m_pin, 1).T
+        np.testing.assert_allclose(model.mass_matrix(q), m_pin[np.ix_(perm, perm)], rtol=0, atol=1e-9)
+        tau = model.inverse_dynamics(q, v, a, g)
+        np.testing.assert_allclose(tau, pin.rnea(pm, pd, qp, vp, ap)[perm], rtol=0, atol=1e-9)
+        taup = np.zeros(model.nq)
+        taup[perm] = tau
+        np.testing.assert_allclose(model.forward_dynamics(q, v, tau, g), pin.aba(pm, pd, qp, vp, taup)[perm], rtol=0, atol=1e-8)
+    # At rest, inverse dynamics is the gravity torque.
+    q = rng.uniform(-1.0, 1.0, model.nq)
+    zero = np.zeros(model.nq)
+    np.testing.assert_allclose(model.inverse_dynamics(q, zero, zero, g), model.gravity_torque(q, g), rtol=0, atol=1e-12)
+    # Batches are rows.
+    qs = rng.uniform(-1.0, 1.0, (4, model.nq))
+    batch = model.inverse_dynamics(qs, zero, zero, g)
+    assert batch.shape == (4, model.nq)
+    with pytest.raises(ValueError, match="finite|NaN|non-finite"):
+        model.forward_dynamics(np.full(model.nq, np.nan), zero, zero, g)

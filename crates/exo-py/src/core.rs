@@ -5,6 +5,7 @@
 //! configurations (2-D, one per row), so a training script can push a whole recording through
 //! eq 3 in one call; per-row arguments broadcast against a single vector.
 
+use exo_core::dynamics::DynamicsData;
 use exo_core::kinematics::{KinematicsData, Wrench};
 use exo_core::model::{FrameId, LegModel, ModelError};
 use exo_core::pipeline::{KneeTorquePipeline, PipelineConfig, PipelineError, PipelineInput};
@@ -109,6 +110,47 @@ impl PyLegModel {
     }
 }
 
+type DynamicsFn = fn(
+    &LegModel,
+    &mut DynamicsData,
+    &[f64],
+    &[f64],
+    &[f64],
+    &Vector3<f64>,
+    &mut [f64],
+) -> Result<(), exo_core::dynamics::DynamicsError>;
+
+impl PyLegModel {
+    /// One of the dynamics functions over a batch of (q, v, third, gravity) rows.
+    #[allow(clippy::too_many_arguments)]
+    fn dynamics(
+        &self,
+        py: Python<'_>,
+        q: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        v: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        third: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        gravity: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        third_name: &str,
+        f: DynamicsFn,
+    ) -> PyResult<Py<PyAny>> {
+        let n = self.model.nq();
+        let (q, bq) = rows("q", q, n)?;
+        let (v, bv) = rows("v", v, n)?;
+        let (x, bx) = rows(third_name, third, n)?;
+        let (g, bg) = rows("gravity_base", gravity, 3)?;
+        let m = batch_len(&[("q", &q), ("v", &v), (third_name, &x), ("gravity_base", &g)])?;
+        let mut data = DynamicsData::new(&self.model);
+        let mut out = Array2::zeros((m, n));
+        let (qv, vv, xv, gv) = (q.view(), v.view(), x.view(), g.view());
+        for k in 0..m {
+            let gk = Vector3::from_column_slice(row(&gv, k));
+            let o = out.row_mut(k).into_slice().ok_or_else(|| value_error("internal layout"))?;
+            f(&self.model, &mut data, row(&qv, k), row(&vv, k), row(&xv, k), &gk, o).map_err(value_error)?;
+        }
+        Ok(shaped(py, out, bq || bv || bx || bg))
+    }
+}
+
 /// Returns a batch as 2-D, or its single row as 1-D when no argument was batched.
 fn shaped(py: Python<'_>, out: Array2<f64>, batched: bool) -> Py<PyAny> {
     if batched {
@@ -200,6 +242,49 @@ impl PyLegModel {
         let (f, bf) = rows("wrench_front", &wrench_front, 6)?;
         let (r, br) = rows("wrench_rear", &wrench_rear, 6)?;
         Ok(shaped(py, self.torques(&q, &g, Some((&f, &r)))?, bq || bg || bf || br))
+    }
+
+    /// The joint-space mass matrix M(q), (n, n), by the composite-rigid-body algorithm.
+    fn mass_matrix(&self, py: Python<'_>, q: PyArrayLikeDyn<'_, f64, AllowTypeChange>) -> PyResult<Py<PyAny>> {
+        let (q, batched) = rows("q", &q, self.model.nq())?;
+        if batched {
+            return Err(value_error("mass_matrix takes one configuration q of shape (n,)"));
+        }
+        let mut data = DynamicsData::new(&self.model);
+        let m = self.model.mass_matrix(&mut data, q.row(0).to_slice().unwrap_or(&[])).map_err(value_error)?;
+        let n = self.model.nq();
+        Ok(Array2::from_shape_fn((n, n), |(i, j)| m[(i, j)]).into_pyarray(py).into_any().unbind())
+    }
+
+    /// Inverse dynamics (RNEA): the torques M(q) a + C(q, v) v + G(q), N m, in `joint_names`
+    /// order, under `gravity_base` (m/s^2, in the thigh frame); the fixed-base convention of
+    /// `gravity_torque`. Each argument (n,) / (3,) or a batch of m rows.
+    fn inverse_dynamics(
+        &self,
+        py: Python<'_>,
+        q: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        v: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        a: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        gravity_base: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    ) -> PyResult<Py<PyAny>> {
+        self.dynamics(py, &q, &v, &a, &gravity_base, "a", |model, data, q, v, a, g, out| {
+            model.inverse_dynamics(data, q, v, a, g, out)
+        })
+    }
+
+    /// Forward dynamics (ABA): the accelerations M(q)^-1 (tau - C(q, v) v - G(q)), rad/s^2 (m/s^2
+    /// for prismatic joints), under `gravity_base`. Each argument (n,) / (3,) or a batch of m rows.
+    fn forward_dynamics(
+        &self,
+        py: Python<'_>,
+        q: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        v: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        tau: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+        gravity_base: PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    ) -> PyResult<Py<PyAny>> {
+        self.dynamics(py, &q, &v, &tau, &gravity_base, "tau", |model, data, q, v, tau, g, out| {
+            model.forward_dynamics(data, q, v, tau, g, out)
+        })
     }
 
     /// The 6 x n Jacobian of `frame` expressed in that frame, rows [linear; angular].

@@ -40,6 +40,12 @@ class LegModel:
         self, q: ArrayLike, gravity_base: ArrayLike, wrench_front: ArrayLike, wrench_rear: ArrayLike
     ) -> NDArray[np.float64]:
         """Eq 3: tau = G(q) - J_f^T w_f - J_b^T w_b, N m; any argument may be batched by rows."""
+    def mass_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
+        """M(q), (n, n), by the composite-rigid-body algorithm; q of shape (n,)."""
+    def inverse_dynamics(self, q: ArrayLike, v: ArrayLike, a: ArrayLike, gravity_base: ArrayLike) -> NDArray[np.float64]:
+        """RNEA: M(q) a + C(q, v) v + G(q), N m; any argument may be batched by rows."""
+    def forward_dynamics(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike, gravity_base: ArrayLike) -> NDArray[np.float64]:
+        """ABA: M(q)^-1 (tau - C(q, v) v - G(q)); any argument may be batched by rows."""
     def jacobian(self, frame: str, q: ArrayLike) -> NDArray[np.float64]:
         """The (6, n) Jacobian of `frame` expressed in that frame, rows [linear; angular]."""
     def frame_placement(self, frame: str, q: ArrayLike) -> NDArray[np.float64]:
