@@ -271,6 +271,12 @@ fn the_example_parses_and_its_errors_name_the_key() {
     let bad = replace(&text, "counts_per_torque = 1000000.0", "counts_per_torque = 0.0");
     let e = exo_runtime::Config::from_toml_str(&bad, &repo().join("config")).unwrap_err().to_string();
     assert_eq!(e, "config: hardware.wrench.front.counts_per_torque = 0 is outside (0, inf): finite and positive");
+    let config = exo_runtime::Config::from_toml_str(&text, &repo().join("config")).unwrap();
+    let ak = config.hardware.as_ref().unwrap().actuator.ak_config().unwrap();
+    assert_eq!(ak.reply_timeout, Duration::from_millis(5));
+    let bad = replace(&text, "reply_timeout_ms = 5.0", "reply_timeout_ms = 0.1");
+    let e = exo_runtime::Config::from_toml_str(&bad, &repo().join("config")).unwrap_err().to_string();
+    assert!(e.contains("hardware.actuator.reply_timeout_ms = 0.1 is outside [1, 100] ms"), "{e}");
     // Through the binary: the file's error, exit 2, before any device is opened.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.toml");

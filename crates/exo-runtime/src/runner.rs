@@ -527,6 +527,9 @@ fn run_lock_step(
     }
 }
 
+/// The longest wait before the first control tick for every device's first reading, ns.
+const START_WAIT_NS: u64 = 500_000_000;
+
 /// What the force-loop thread advances besides the force loop: the simulated plant, or nothing
 /// (the real world advances by itself).
 trait World: Send {
@@ -652,15 +655,16 @@ where
         warnings.extend(crate::realtime::apply(&rt, rt.control_priority, rt.control_cpu, false));
         let period = u64::from(crate::tick::FORCE_STEPS_PER_TICK) * 1_000_000;
         let mut overrun_watch = crate::realtime::OverrunWatch::new(rt.max_consecutive_overruns);
-        // The first tick waits for the force loop's first readings (its thread, or its first
-        // device round trip, may take longer than the half period), at most 100 force periods;
-        // ticks then keep their grid.
-        let waited_from = crate::realtime::monotonic_ns();
-        while !link.readings_published()
+        // The first tick waits until every device has a reading (the force loop's thread, a
+        // drive's first reply or a sensor's first sample may take longer than the half period),
+        // at most START_WAIT; ticks then keep their grid. What is still missing then faults the
+        // first tick, naming the device.
+        let waited_from = crate::realtime::monotonic_ns().max(t0);
+        while !control.sensors_ready(link)
             && !force_handle.is_finished()
-            && crate::realtime::monotonic_ns() < waited_from.max(t0) + 100_000_000
+            && crate::realtime::monotonic_ns() < waited_from + START_WAIT_NS
         {
-            std::thread::sleep(std::time::Duration::from_micros(100));
+            std::thread::sleep(std::time::Duration::from_micros(200));
         }
         let first_deadline = t0 + 500_000;
         let mut k: u64 = crate::realtime::monotonic_ns().saturating_sub(first_deadline).div_ceil(period);

@@ -207,6 +207,22 @@ impl<C: Clock, I: OrientationSensor, W: WrenchSensor> ControlSide<C, I, W> {
         self.reset_after_estop = allowed;
     }
 
+    /// Whether every device has a reading without an error yet: the IMUs and the wrench sensors
+    /// read now, the load cell and the drive from the force loop's last readings on `link`.
+    /// Real devices start streaming a little after they are opened; the executor waits on this
+    /// (bounded) before the first tick, so start-up does not fault on a sample still on its way.
+    pub fn sensors_ready(&mut self, link: &LoopLink) -> bool {
+        let Some(force) = link.readings().filter(|_| link.readings_published()) else {
+            return false;
+        };
+        let frame = read_frame(&self.clock, &mut self.imus, &mut self.front, &mut self.rear, &force);
+        frame.imus.iter().all(|r| r.error.is_none())
+            && frame.wrench_front.error.is_none()
+            && frame.wrench_rear.error.is_none()
+            && frame.load_cell.error.is_none()
+            && frame.actuator.error.is_none()
+    }
+
     /// One control tick: sensors in, F_ref out on `link` (published before any bookkeeping, so
     /// the force loop has it as early as possible). Allocation-free after start-up (MFAC's
     /// Clarabel fallback aside).

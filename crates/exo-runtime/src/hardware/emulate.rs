@@ -571,7 +571,9 @@ impl EmulatedDevice {
         out.push_str(&format!(
             "\n[hardware.actuator]\nslcan = {:?}\nserial_baud = {BAUD}\nbitrate = \"1M\"\nmotor_id = 1\nmodel = \"ak80-9\"\n\
              firmware = \"cubemars\"\ndrum_radius_m = {DRUM_RADIUS:?}\ngear_ratio = 1.0\ndirection = \"positive\"\n\
-             temperature_offset = -40.0\n",
+             temperature_offset = -40.0\n# the emulated drive shares this machine's CPUs with its controller: its replies wait\n\
+             # for the emulator's thread as well as for the bus (a real drive answers within 0.1 ms)\n\
+             reply_timeout_ms = 20.0\n",
             p.slcan
         ));
         out.push_str(&format!(

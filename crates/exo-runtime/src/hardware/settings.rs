@@ -522,10 +522,15 @@ struct ActuatorSection {
     direction: WindingDirection,
     #[serde(default = "default_temperature_offset")]
     temperature_offset: f64,
+    #[serde(default = "default_reply_timeout_ms")]
+    reply_timeout_ms: f64,
 }
 
 fn default_gear_ratio() -> f64 {
     1.0
+}
+fn default_reply_timeout_ms() -> f64 {
+    5.0
 }
 fn default_temperature_offset() -> f64 {
     -40.0
@@ -554,6 +559,9 @@ pub struct ActuatorSettings {
     pub direction: WindingDirection,
     /// deg C = temperature byte + this. Default -40 (CubeMars' sample code).
     pub temperature_offset: f64,
+    /// A drive reply older than this is stale (the force loop then turns the motor off), ms.
+    /// Default 5 (the drive answers each 1 kHz command within a fraction of a millisecond).
+    pub reply_timeout_ms: f64,
 }
 
 impl TryFrom<ActuatorSection> for ActuatorSettings {
@@ -585,6 +593,7 @@ impl TryFrom<ActuatorSection> for ActuatorSettings {
             gear_ratio: s.gear_ratio,
             direction: s.direction,
             temperature_offset: s.temperature_offset,
+            reply_timeout_ms: s.reply_timeout_ms,
         })
     }
 }
@@ -602,6 +611,7 @@ impl ActuatorSettings {
             WindingDirection::Negative => Direction::Negative,
         };
         config.temperature_offset = self.temperature_offset;
+        config.reply_timeout = std::time::Duration::from_secs_f64(self.reply_timeout_ms.clamp(1.0, 100.0) / 1e3);
         Some(config)
     }
 
@@ -640,6 +650,14 @@ impl ActuatorSettings {
                 key: "hardware.actuator.temperature_offset".into(),
                 value: t,
                 allowed: "[-100, 100]".into(),
+            });
+        }
+        let r = self.reply_timeout_ms;
+        if !(r.is_finite() && (1.0..=100.0).contains(&r)) {
+            return Err(HardwareSettingsError::OutOfRange {
+                key: "hardware.actuator.reply_timeout_ms".into(),
+                value: r,
+                allowed: "[1, 100] ms".into(),
             });
         }
         if self.ak_config().is_none() {
