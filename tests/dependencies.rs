@@ -82,11 +82,12 @@ fn crates_depend_one_way_and_the_traits_crate_stays_small() {
         assert!(!hal.contains(heavy), "exo-hal depends on {heavy}: {hal:?}");
     }
     // The layers of the design: what each crate may build on.
-    let allowed: [(&str, &[&str]); 8] = [
+    let allowed: [(&str, &[&str]); 9] = [
         ("exo-core", &[]),
+        ("exo-fuzzy", &[]),
         ("exo-gpr", &["exo-core"]),
         ("exo-hal", &["exo-core"]),
-        ("exo-sim", &["exo-core", "exo-hal"]),
+        ("exo-sim", &["exo-core", "exo-hal", "exo-fuzzy"]),
         ("exo-record", &["exo-hal"]),
         ("exo-log", &["exo-record", "exo-core"]),
         ("exo-ipc", &["exo-record"]),

@@ -22,6 +22,7 @@
 //! for bit: every noise source draws from its own stream of the simulator's PRNG ([`rng`]).
 
 pub mod actuator;
+pub mod arm;
 pub mod body;
 pub mod faults;
 pub mod motion;
