@@ -5,7 +5,9 @@
 
 use pyo3::prelude::*;
 
+mod arm;
 mod core;
+mod fuzzy;
 mod gpr;
 mod knee;
 mod mfac;
@@ -15,7 +17,9 @@ mod signal;
 #[pymodule]
 fn _exo(py: Python<'_>, m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    arm::register(py, m)?;
     core::register(py, m)?;
+    fuzzy::register(py, m)?;
     gpr::register(py, m)?;
     knee::register(py, m)?;
     mfac::register(py, m)?;

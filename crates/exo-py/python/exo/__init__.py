@@ -2,7 +2,10 @@
 
 The leg model and knee pipeline (eqs 3-6), the fatigue model (eqs 8-10) and, in submodules,
 signal processing, Gaussian-process muscle-activation models and the MFAC controller of
-Zhang et al., "Muscle Fatigue-Aware Controller for a Semi-Rigid Knee Exoskeleton" (T-ASE 2025).
+Zhang et al., "Muscle Fatigue-Aware Controller for a Semi-Rigid Knee Exoskeleton" (T-ASE 2025);
+and, for the upper-limb exoskeleton of Ali & Tokhi ("extended-based fuzzy"), its DH kinematics and
+closed-form IK (``exo.arm``) and the Mamdani fuzzy engine with the paper's rule bases
+(``exo.fuzzy``).
 """
 
 from exo._exo import (
@@ -18,6 +21,8 @@ from exo._exo import (
 from exo import signal
 from exo import gpr
 from exo import mfac
+from exo import arm
+from exo import fuzzy
 
 __all__ = [
     "FatigueModel",
