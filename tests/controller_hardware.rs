@@ -9,9 +9,7 @@
 //! every wait is bounded.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use exo_core::kinematics::Wrench;
@@ -24,6 +22,9 @@ use exo_drivers::emulate::{
 };
 use exo_drivers::loadcell::{LineFormat, Scaling};
 use exo_drivers::vn100::encode::Measurement;
+
+mod controller_support;
+use controller_support::{BinaryRun, run_binary};
 
 /// The longest one `exo-controller` run may take before the test kills it and fails.
 const RUN_LIMIT: Duration = Duration::from_secs(20);
@@ -42,38 +43,9 @@ fn example() -> String {
     std::fs::read_to_string(repo().join("config/exo-muscle.example.toml")).unwrap()
 }
 
-struct Run {
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-}
-
 /// Runs `exo-controller ARGS` in `dir`, killing it after [`RUN_LIMIT`].
-fn controller(args: &[&str], dir: &Path) -> Run {
-    let started = Instant::now();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_exo-controller"))
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        if started.elapsed() > RUN_LIMIT {
-            child.kill().unwrap();
-            child.wait().unwrap();
-            panic!("exo-controller {args:?} still running after {RUN_LIMIT:?}");
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    let (mut stdout, mut stderr) = (String::new(), String::new());
-    child.stdout.take().unwrap().read_to_string(&mut stdout).unwrap();
-    child.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
-    Run { code: status.code(), stdout, stderr }
+fn controller(args: &[&str], dir: &Path) -> BinaryRun {
+    run_binary(env!("CARGO_BIN_EXE_exo-controller"), args, Some(dir), RUN_LIMIT)
 }
 
 /// `from` replaced by `to` in `text`, which must contain it.

@@ -6,9 +6,7 @@
 //! was tried, within a few seconds. Loopback only; every wait is bounded.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::io::Read;
 use std::net::UdpSocket;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use exo_core::kinematics::Wrench;
@@ -30,46 +28,19 @@ const PERIOD: Duration = Duration::from_micros(300);
 /// Emulator threads end by themselves after this.
 const EMULATOR_LIMIT: Option<Duration> = Some(Duration::from_secs(30));
 
-struct Run {
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-    took: Duration,
-}
+mod controller_support;
+use controller_support::{BinaryRun, run_binary};
 
 /// Runs `exo ARGS`, killing it after [`RUN_LIMIT`].
-fn exo(args: &[&str]) -> Run {
-    let started = Instant::now();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_exo"))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        if started.elapsed() > RUN_LIMIT {
-            child.kill().unwrap();
-            child.wait().unwrap();
-            panic!("exo {args:?} still running after {RUN_LIMIT:?}");
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    let took = started.elapsed();
-    let (mut stdout, mut stderr) = (String::new(), String::new());
-    child.stdout.take().unwrap().read_to_string(&mut stdout).unwrap();
-    child.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
-    Run { code: status.code(), stdout, stderr, took }
+fn exo(args: &[&str]) -> BinaryRun {
+    run_binary(env!("CARGO_BIN_EXE_exo"), args, None, RUN_LIMIT)
 }
 
-fn assert_answered(run: &Run, args: &str) {
+fn assert_answered(run: &BinaryRun, args: &str) {
     assert_eq!(run.code, Some(0), "exo {args}: stdout:\n{}\nstderr:\n{}", run.stdout, run.stderr);
 }
 
-fn assert_no_device(run: &Run, args: &str, message: &str) {
+fn assert_no_device(run: &BinaryRun, args: &str, message: &str) {
     assert_eq!(run.code, Some(2), "exo {args}: stdout:\n{}\nstderr:\n{}", run.stdout, run.stderr);
     assert!(run.stderr.starts_with("exo hw probe: "), "{}", run.stderr);
     assert!(run.stderr.contains(message), "exo {args}: expected '{message}' in:\n{}", run.stderr);

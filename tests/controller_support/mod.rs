@@ -90,3 +90,53 @@ pub fn realtime_ipc_config(dir: &Path, prefix: &str, device: &str, replace: &[(&
     std::fs::write(&path, toml).unwrap();
     path
 }
+
+/// How a run of one of the built binaries ended.
+pub struct BinaryRun {
+    /// Its exit code (`None`: killed by a signal).
+    pub code: Option<i32>,
+    /// Its standard output.
+    pub stdout: String,
+    /// Its standard error.
+    pub stderr: String,
+    /// How long it ran.
+    pub took: std::time::Duration,
+}
+
+/// Runs the binary `exe` with `args` (in `dir` if given), its output captured; kills it and
+/// fails the test after `limit`.
+pub fn run_binary(exe: &str, args: &[&str], dir: Option<&Path>, limit: std::time::Duration) -> BinaryRun {
+    use std::io::Read;
+    use std::process::{Command, Stdio};
+    let started = std::time::Instant::now();
+    let mut command = Command::new(exe);
+    command.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    if let Some(dir) = dir {
+        command.current_dir(dir);
+    }
+    let mut child = command.spawn().unwrap();
+    // Drained on their own threads, so a chatty binary cannot block on a full pipe.
+    let mut out = child.stdout.take().unwrap();
+    let mut err = child.stderr.take().unwrap();
+    let out = std::thread::spawn(move || {
+        let mut s = String::new();
+        out.read_to_string(&mut s).map(|_| s)
+    });
+    let err = std::thread::spawn(move || {
+        let mut s = String::new();
+        err.read_to_string(&mut s).map(|_| s)
+    });
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if started.elapsed() > limit {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            panic!("{exe} {args:?} still running after {limit:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    let took = started.elapsed();
+    BinaryRun { code: status.code(), stdout: out.join().unwrap().unwrap(), stderr: err.join().unwrap().unwrap(), took }
+}

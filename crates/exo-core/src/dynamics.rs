@@ -458,6 +458,25 @@ impl LegModel {
         }
     }
 
+    /// The arguments of both forward-dynamics paths: the workspace's model, lengths, finiteness.
+    fn check_forward_inputs(
+        &self,
+        data: &DynamicsData,
+        q: &[f64],
+        v: &[f64],
+        tau: &[f64],
+        gravity_base: &Vector3<f64>,
+        a: &[f64],
+    ) -> Result<(), DynamicsError> {
+        self.check_dynamics_data(data)?;
+        let n = self.nq();
+        check_input("q", q, n)?;
+        check_input("v", v, n)?;
+        check_input("tau", tau, n)?;
+        check_finite("gravity_base", gravity_base.as_slice())?;
+        check_len("a", a.len(), n)
+    }
+
     /// The mass matrix M(q) by the composite-rigid-body algorithm, in `data` (exactly symmetric:
     /// each off-diagonal entry is computed once and written twice).
     pub fn mass_matrix<'d>(&self, data: &'d mut DynamicsData, q: &[f64]) -> Result<&'d DMatrix<f64>, DynamicsError> {
@@ -523,13 +542,7 @@ impl LegModel {
         gravity_base: &Vector3<f64>,
         a: &mut [f64],
     ) -> Result<(), DynamicsError> {
-        self.check_dynamics_data(data)?;
-        let n = self.nq();
-        check_input("q", q, n)?;
-        check_input("v", v, n)?;
-        check_input("tau", tau, n)?;
-        check_finite("gravity_base", gravity_base.as_slice())?;
-        check_len("a", a.len(), n)?;
+        self.check_forward_inputs(data, q, v, tau, gravity_base, a)?;
         let joints = self.joints();
         let (links, art) = (&mut data.links, &mut data.articulated);
         // Pass 1: velocities, velocity-product accelerations, rigid inertias and bias forces.
@@ -593,13 +606,7 @@ impl LegModel {
         gravity_base: &Vector3<f64>,
         a: &mut [f64],
     ) -> Result<(), DynamicsError> {
-        self.check_dynamics_data(data)?;
-        let n = self.nq();
-        check_input("q", q, n)?;
-        check_input("v", v, n)?;
-        check_input("tau", tau, n)?;
-        check_finite("gravity_base", gravity_base.as_slice())?;
-        check_len("a", a.len(), n)?;
+        self.check_forward_inputs(data, q, v, tau, gravity_base, a)?;
         self.rnea_pass(&mut data.links, q, v, None, gravity_base, &mut data.rhs);
         for (r, t) in data.rhs.iter_mut().zip(tau) {
             *r = t - *r;
