@@ -6,6 +6,8 @@
 //! | arm + exoskeleton, 4 joints `theta_1 .. theta_4` | Sec. 2.1-2.2, Fig. 1, 3 (de Leva for Table 1) | [`model`] |
 //! | the human: fuzzy PD, torque limits, strength | Sec. 2.5, Tables 6, 8, 9 | [`human`] |
 //! | desired shoulder flexion | Fig. 11 | [`trajectory`] |
+//! | the exoskeleton's PID and extended fuzzy controllers | Sec. 2.4-2.6, Figs. 8-10, Tables 6-7 | [`control`] |
+//! | one trial: a condition, a law, RMSE, MAE, MAT | Sec. 3, eqs 8-10, Tables 9, 12-13 | [`experiment`] |
 //! | plant and integrator | M(q) a + b(q, v) = tau_h + tau_exo - B v | [`ArmSim`] |
 //!
 //! One [`ArmSim::step`] advances [`DT`] = 1 ms (1 kHz):
@@ -31,6 +33,8 @@
 //! bit for bit (there is no randomness). Bad exoskeleton torques and failures are statuses in
 //! the [`ArmState`] ([`StepStatus`]), not panics.
 
+pub mod control;
+pub mod experiment;
 pub mod human;
 pub mod model;
 pub mod trajectory;
