@@ -78,8 +78,9 @@ enum Command {
         #[command(subcommand)]
         command: log::LogCommand,
     },
-    /// Device bring-up: check that a VN-100, AK drive or Net F/T answers. Exit code 0 when it
-    /// answered, 2 when it did not.
+    /// Devices: check that a VN-100, AK drive or Net F/T answers (`probe`: exit code 0 when it
+    /// answered, 2 when it did not), or emulate the whole Exo-Muscle fed by the simulator
+    /// (`emulate`).
     Hw {
         #[command(subcommand)]
         command: hw::HwCommand,

@@ -1,11 +1,11 @@
 //! The exoskeleton's controllers of Ali & Tokhi in the loop with the simulated arm: each trial
 //! of the Fig. 11 raise-and-hold under Table 9's conditions, with the paper's measures (eqs
 //! 8-10). What is checked is what the simulation itself says, with its tolerances: the
-//! exoskeleton in condition 3 brings the weakened human's tracking back (both laws track better
-//! than the weakened human alone), its torque stays within Table 8's range, and a trial is
-//! deterministic. The paper's own orderings (condition 3 best of the three; PID about 50 %
-//! worse than the fuzzy controller) are printed beside ours, not asserted: that comparison is
-//! the experiment's report.
+//! ordering the paper reports for both laws (condition 2 tracks worst; condition 3, the assisted
+//! one, as well as condition 1 here, better than it in the paper), the
+//! exoskeleton's torque within Table 8's range, its share of the hold in condition 3, and a
+//! deterministic trial. The paper's comparison of the two laws (PID about 50 % worse, the fuzzy
+//! controller's torque about 29 % higher) is printed, not asserted: that is the report's.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use exo_sim::arm::control::{ExtendedFuzzyGains, PidGains};
@@ -17,26 +17,37 @@ fn trial(condition: Condition, law: ExoLaw) -> Trial {
 }
 
 #[test]
-fn in_condition_3_either_law_tracks_better_than_the_weakened_human_alone() {
-    let full = trial(Condition::FullStrength, ExoLaw::None);
-    let weak = trial(Condition::Weakened, ExoLaw::None);
-    let pid = trial(Condition::WeakenedAssisted, ExoLaw::Pid(PidGains::FLEXION));
-    let fuzzy = trial(Condition::WeakenedAssisted, ExoLaw::ExtendedFuzzy(ExtendedFuzzyGains::FLEXION));
-    for (name, t) in [("1 (100 %)", &full), ("2 (70 %)", &weak), ("3 PID", &pid), ("3 extended fuzzy", &fuzzy)] {
-        eprintln!(
-            "condition {name}: RMSE {:.3} deg, MAE {:.3} deg, hold: human {:.2} N m, exoskeleton {:.2} N m",
-            t.rmse_deg, t.mae_deg, t.hold_human_torque, t.hold_exo_torque
-        );
-    }
-    assert!(weak.rmse_deg > full.rmse_deg, "the weakened human tracks worse");
-    for (name, assisted) in [("PID", &pid), ("extended fuzzy", &fuzzy)] {
-        assert!(assisted.rmse_deg < weak.rmse_deg, "{name}: {} vs {}", assisted.rmse_deg, weak.rmse_deg);
-        assert!(assisted.mae_deg < weak.mae_deg, "{name}");
-        // The exoskeleton carries part of the hold: the human needs less than unassisted.
-        assert!(assisted.hold_exo_torque > 0.5, "{name}: {}", assisted.hold_exo_torque);
-        assert!(assisted.hold_human_torque < weak.hold_human_torque, "{name}");
-        let limits = TABLE_8[FLEXION];
-        assert!(assisted.exo_torque.iter().all(|t| (-limits.lower..=limits.upper).contains(t)), "{name}");
+fn condition_2_tracks_worst_and_the_assistance_restores_full_strength_with_either_law() {
+    let alone = trial(Condition::Weakened, ExoLaw::None);
+    eprintln!(
+        "the weakened human alone: RMSE {:.3} deg, MAE {:.3} deg, hold {:.2} N m",
+        alone.rmse_deg, alone.mae_deg, alone.hold_human_torque
+    );
+    let limits = TABLE_8[FLEXION];
+    for law in [ExoLaw::Pid(PidGains::FLEXION), ExoLaw::ExtendedFuzzy(ExtendedFuzzyGains::FLEXION)] {
+        let [c1, c2, c3] = Condition::ALL.map(|c| trial(c, law));
+        for (k, t) in [&c1, &c2, &c3].into_iter().enumerate() {
+            eprintln!(
+                "{} condition {}: RMSE {:.3} deg, MAE {:.3} deg, hold: human {:.2} N m, exoskeleton {:.2} N m",
+                law.name(),
+                k + 1,
+                t.rmse_deg,
+                t.mae_deg,
+                t.hold_human_torque,
+                t.hold_exo_torque
+            );
+            assert!(t.exo_torque.iter().all(|x| (-limits.lower..=limits.upper).contains(x)), "{}", law.name());
+        }
+        // The paper's ordering (Sec. 3, Table 12) from this model's own trials: condition 2
+        // tracks worst. Here the assistive torque gives back exactly the share the weakened
+        // human lost, so condition 3 is condition 1 again (within 1 %), where the paper has it
+        // a little better than condition 1: the report says why.
+        assert!(c2.rmse_deg > c1.rmse_deg && c2.rmse_deg > c3.rmse_deg, "{}: {c1:?} {c2:?} {c3:?}", law.name());
+        assert!(c2.mae_deg > c1.mae_deg && c2.mae_deg > c3.mae_deg, "{}", law.name());
+        assert!((c3.rmse_deg - c1.rmse_deg).abs() <= 0.01 * c1.rmse_deg, "{}", law.name());
+        // The exoskeleton takes part of the hold in condition 3.
+        assert!(c3.hold_human_torque < c2.hold_human_torque, "{}", law.name());
+        assert!(c2.rmse_deg < alone.rmse_deg, "{}: the exoskeleton's law helps even unassisted", law.name());
     }
 }
 

@@ -9,8 +9,12 @@
 //!   during the static hold (the trajectory's last, still part).
 //!
 //! The exoskeleton's law sees the flexion error, its rate (a backward difference, as the
-//! human's) and the flexion angle; it is off in conditions 1 and 2 and on in condition 3, as in
-//! Table 9 ([`ExoLaw::None`] may also be asked for in condition 3: the weakened human alone).
+//! human's) and the flexion angle, and runs in every condition, as in the paper's Table 12
+//! (each controller at each condition): its motion and de-weight parts move and carry the
+//! exoskeleton beside the arm. Condition 3 adds Table 9's assistive torque, the share of the
+//! human's command that the weakened human no longer gives: `(1 - s) / s` times the human's
+//! torque, `s` the human's strength (0.7: the remaining 30 %). [`ExoLaw::None`] is the arm with
+//! no exoskeleton torque at all.
 
 use super::control::{ControlInput, ExtendedFuzzy, ExtendedFuzzyGains, Pid, PidGains};
 use super::{ArmError, ArmSettings, ArmSim, Condition, DT, FLEXION, StepStatus};
@@ -106,12 +110,22 @@ pub fn run_trial(
         let rate = previous_error.map_or(0.0, |p| (error - p) / DT);
         previous_error = Some(error);
         let input = ControlInput { error, error_rate: rate, angle: state.q[FLEXION] };
-        // The exoskeleton's torque for the next step.
-        exo[FLEXION] = match (&mut pid, &mut fuzzy) {
+        // The exoskeleton's torque for the next step: its law, plus the assistive torque of
+        // condition 3, within the joint's range.
+        let law_torque = match (&mut pid, &mut fuzzy) {
             (Some(p), _) => p.step(&input, DT)?,
             (_, Some(f)) => f.step(&input, DT)?,
             _ => 0.0,
         };
+        let assist = match (condition, law) {
+            (_, ExoLaw::None) => 0.0,
+            (Condition::WeakenedAssisted, _) => {
+                let s = condition.human_strength();
+                state.human_torque[FLEXION] * (1.0 - s) / s
+            }
+            _ => 0.0,
+        };
+        exo[FLEXION] = super::TABLE_8[FLEXION].clamp(law_torque + assist);
         let deg = error.to_degrees();
         sum_sq += deg * deg;
         sum_abs += deg.abs();
