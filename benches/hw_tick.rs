@@ -30,15 +30,20 @@ fn fail(e: &str) -> ! {
     std::process::exit(1)
 }
 
+/// Waits (untimed) for the next millisecond of the grid `next`.
+fn next_ms(next: &mut Instant) {
+    *next += Duration::from_millis(1);
+    while let Some(left) = next.checked_duration_since(Instant::now()) {
+        std::thread::sleep(left);
+    }
+}
+
 /// Times `f` on a 1 kHz grid: each call waits (untimed) for the next millisecond.
 fn on_grid(iters: u64, mut f: impl FnMut()) -> Duration {
     let mut total = Duration::ZERO;
     let mut next = Instant::now();
     for _ in 0..iters {
-        next += Duration::from_millis(1);
-        while Instant::now() < next {
-            std::thread::sleep(next - Instant::now());
-        }
+        next_ms(&mut next);
         let t = Instant::now();
         f();
         total += t.elapsed();
@@ -51,10 +56,7 @@ fn median_ns(mut f: impl FnMut(), n: usize, grid: bool) -> f64 {
     let mut next = Instant::now();
     for _ in 0..n {
         if grid {
-            next += Duration::from_millis(1);
-            while Instant::now() < next {
-                std::thread::sleep(next - Instant::now());
-            }
+            next_ms(&mut next);
         }
         let t = Instant::now();
         f();

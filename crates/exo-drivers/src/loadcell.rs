@@ -563,33 +563,8 @@ impl<S: ByteStream, C: Clock> SerialLoadCell<S, C> {
         Ok(taken)
     }
 
-    /// Polls, then makes the present reading zero; returns the tare, N (before it).
-    pub fn tare(&mut self) -> Result<f64, LoadCellError> {
-        self.poll()?;
-        self.core.tare()
-    }
-
-    /// Removes the tare.
-    pub fn clear_tare(&mut self) {
-        self.core.tare = 0.0;
-    }
-
-    /// The tare in force, N.
-    pub fn tare_value(&self) -> f64 {
-        self.core.tare
-    }
 }
 
-impl<S: ByteStream, C: Clock> ErrorType for SerialLoadCell<S, C> {
-    type Error = LoadCellError;
-}
-
-impl<S: ByteStream, C: Clock> LoadCell for SerialLoadCell<S, C> {
-    fn read_force(&mut self) -> Result<Stamped<f64>, LoadCellError> {
-        self.poll()?;
-        self.core.read()
-    }
-}
 
 /// Settings of a [`CanLoadCell`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -665,33 +640,46 @@ impl<B: CanBus, C: Clock> CanLoadCell<B, C> {
         Ok(taken)
     }
 
-    /// Polls, then makes the present reading zero; returns the tare, N (before it).
-    pub fn tare(&mut self) -> Result<f64, LoadCellError> {
-        self.poll()?;
-        self.core.tare()
-    }
-
-    /// Removes the tare.
-    pub fn clear_tare(&mut self) {
-        self.core.tare = 0.0;
-    }
-
-    /// The tare in force, N.
-    pub fn tare_value(&self) -> f64 {
-        self.core.tare
-    }
 }
 
-impl<B: CanBus, C: Clock> ErrorType for CanLoadCell<B, C> {
-    type Error = LoadCellError;
+
+/// What both drivers share on top of their own `poll` and `core: Core<C>`: the tare and the
+/// [`LoadCell`] impl (a fresh poll, then the core's latest reading less the tare).
+macro_rules! tared_load_cell {
+    ($name:ident < $t:ident : $bound:path >) => {
+        impl<$t: $bound, C: Clock> $name<$t, C> {
+            /// Polls, then makes the present reading zero; returns the tare, N (before it).
+            pub fn tare(&mut self) -> Result<f64, LoadCellError> {
+                self.poll()?;
+                self.core.tare()
+            }
+
+            /// Removes the tare.
+            pub fn clear_tare(&mut self) {
+                self.core.tare = 0.0;
+            }
+
+            /// The tare in force, N.
+            pub fn tare_value(&self) -> f64 {
+                self.core.tare
+            }
+        }
+
+        impl<$t: $bound, C: Clock> ErrorType for $name<$t, C> {
+            type Error = LoadCellError;
+        }
+
+        impl<$t: $bound, C: Clock> LoadCell for $name<$t, C> {
+            fn read_force(&mut self) -> Result<Stamped<f64>, LoadCellError> {
+                self.poll()?;
+                self.core.read()
+            }
+        }
+    };
 }
 
-impl<B: CanBus, C: Clock> LoadCell for CanLoadCell<B, C> {
-    fn read_force(&mut self) -> Result<Stamped<f64>, LoadCellError> {
-        self.poll()?;
-        self.core.read()
-    }
-}
+tared_load_cell!(SerialLoadCell<S: ByteStream>);
+tared_load_cell!(CanLoadCell<B: CanBus>);
 
 #[cfg(test)]
 mod tests {

@@ -527,6 +527,8 @@ pub struct NetFt<C: Clock> {
     stats: NetFtStats,
     latest: Option<Stamped<RdtRecord>>,
     buf: [u8; MAX_DATAGRAM + 1],
+    /// Whether the last request sent was a start (dropping the driver then stops the stream).
+    streaming: bool,
 }
 
 impl<C: Clock> NetFt<C> {
@@ -552,6 +554,7 @@ impl<C: Clock> NetFt<C> {
             stats: NetFtStats::default(),
             latest: None,
             buf: [0; MAX_DATAGRAM + 1],
+            streaming: false,
         };
         sensor.start()?;
         Ok(sensor)
@@ -586,12 +589,16 @@ impl<C: Clock> NetFt<C> {
     /// (Re)starts endless real-time streaming; the sequence starts over.
     pub fn start(&mut self) -> Result<(), NetFtError> {
         self.tracker.reset();
-        self.send(RdtRequest::START)
+        self.send(RdtRequest::START)?;
+        self.streaming = true;
+        Ok(())
     }
 
     /// Stops streaming.
     pub fn stop(&mut self) -> Result<(), NetFtError> {
-        self.send(RdtRequest::STOP)
+        self.send(RdtRequest::STOP)?;
+        self.streaming = false;
+        Ok(())
     }
 
     /// Sets the sensor's software bias: the present load reads zero from now on (the tare).
@@ -688,9 +695,12 @@ impl<C: Clock> WrenchSensor for NetFt<C> {
 }
 
 impl<C: Clock> Drop for NetFt<C> {
-    /// Stops the stream (best effort), so the sensor does not keep sending to a closed port.
+    /// Stops the stream (best effort) unless it was stopped already, so the sensor does not
+    /// keep sending to a closed port.
     fn drop(&mut self) {
-        let _ = self.stop();
+        if self.streaming {
+            let _ = self.stop();
+        }
     }
 }
 

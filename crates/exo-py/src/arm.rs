@@ -17,15 +17,12 @@ use exo_core::dh::{DhChain, DhError, DhJoint, upper_limb_table};
 use nalgebra::{Isometry3, Point3};
 use numpy::ndarray::{ArrayD, IxDyn};
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use crate::value_error;
 
 /// Most joints a [`PyDhChain`] may have.
 const MAX_JOINTS: usize = 7;
 
-fn value_error(e: impl std::fmt::Display) -> PyErr {
-    PyValueError::new_err(e.to_string())
-}
 
 /// A ValueError with `message`, naming batch row `k` when the call was batched.
 fn row_error(batched: bool, k: usize, message: impl std::fmt::Display) -> PyErr {

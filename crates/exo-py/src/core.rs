@@ -14,6 +14,7 @@ use numpy::ndarray::{Array1, Array2, ArrayView2, Axis};
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
+use crate::value_error;
 
 fn model_error(e: ModelError) -> PyErr {
     match e {
@@ -22,9 +23,6 @@ fn model_error(e: ModelError) -> PyErr {
     }
 }
 
-fn value_error(e: impl std::fmt::Display) -> PyErr {
-    PyValueError::new_err(e.to_string())
-}
 
 /// A 1-D or 2-D array argument seen as rows of length `width`; `Ok((rows, batched))`.
 fn rows(name: &str, array: &PyArrayLikeDyn<'_, f64, AllowTypeChange>, width: usize) -> PyResult<(Array2<f64>, bool)> {

@@ -17,13 +17,10 @@ use exo_fuzzy::{
     RuleBase, Settings, Status, Universe, rules,
 };
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn};
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PySequence, PyString};
+use crate::value_error;
 
-fn value_error(e: impl std::fmt::Display) -> PyErr {
-    PyValueError::new_err(e.to_string())
-}
 
 fn status_name(s: Status) -> &'static str {
     match s {

@@ -14,6 +14,7 @@ use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn, PyUntypedArrayMethods}
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
+use crate::value_error;
 
 pyo3::create_exception!(
     _gpr,
@@ -22,9 +23,6 @@ pyo3::create_exception!(
     "A model file could not be read or written (unreadable, truncated, corrupted, wrong version or invalid content)."
 );
 
-fn value_error(e: impl std::fmt::Display) -> PyErr {
-    PyValueError::new_err(e.to_string())
-}
 
 fn file_error(e: RustFileError) -> PyErr {
     ModelFileError::new_err(e.to_string())

@@ -7,10 +7,8 @@ use exo_core::knee::MomentArm;
 use numpy::{AllowTypeChange, IntoPyArray, PyArrayLikeDyn, PyUntypedArray};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use crate::value_error;
 
-fn value_error(e: impl std::fmt::Display) -> PyErr {
-    PyValueError::new_err(e.to_string())
-}
 
 /// Tendon moment arm L_a (m) of eq 5 at knee flexion `theta_deg` in DEGREES, the angle clamped
 /// to the fitted range 0..120 deg. Accepts a float (returns a float) or an array-like (returns a

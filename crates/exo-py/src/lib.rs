@@ -13,6 +13,11 @@ mod knee;
 mod mfac;
 mod signal;
 
+/// A Python ValueError with `e`'s message: how every binding reports a refused argument.
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    pyo3::exceptions::PyValueError::new_err(e.to_string())
+}
+
 /// The native module `exo._exo`; the Python package `exo` re-exports it.
 #[pymodule]
 fn _exo(py: Python<'_>, m: &Bound<'_, PyModule>) -> PyResult<()> {

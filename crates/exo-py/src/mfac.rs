@@ -9,10 +9,8 @@ use exo_core::knee::MomentArm;
 use numpy::{AllowTypeChange, PyArray1, PyArrayLike1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use crate::value_error;
 
-fn value_error(e: impl std::fmt::Display) -> PyErr {
-    PyValueError::new_err(e.to_string())
-}
 
 fn count(field: &str, value: i64, min: i64) -> PyResult<i64> {
     if value < min {

@@ -11,10 +11,8 @@ use numpy::{
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use crate::value_error;
 
-fn value_error(e: impl std::fmt::Display) -> PyErr {
-    PyValueError::new_err(e.to_string())
-}
 
 fn shape_of(a: &PyArrayLikeDyn<'_, f64, AllowTypeChange>) -> String {
     let dims: Vec<String> = a.shape().iter().map(|d| d.to_string()).collect();

@@ -136,9 +136,10 @@ impl LoopLink {
     }
 
     /// Whether the force loop has published readings yet (beyond the defaults the link starts
-    /// with).
+    /// with: [`LoopLink::new`]'s one write leaves the sequence at 2).
     pub fn readings_published(&self) -> bool {
-        self.readings.seq.load(Ordering::Acquire) > 2
+        const AFTER_NEW: u64 = 2;
+        self.readings.seq.load(Ordering::Acquire) > AFTER_NEW
     }
 
     /// Control side: the force loop's latest readings (`None`: the read kept racing a write).

@@ -500,7 +500,7 @@ impl EmulatedDevice {
             bus,
         };
         let emulators = EmulatorThread::spawn_limited(emulators, period, limit).map_err(io("the emulators' thread"))?;
-        let feeds = Feeds {
+        let mut feeds = Feeds {
             imus: imu_values,
             wrenches: wrench_values,
             load_cell: cell_value,
@@ -586,7 +586,7 @@ impl EmulatedDevice {
 
     /// `config_text` (a configuration with a `[sim]` section, which stays: it names the
     /// subject the leg model is scaled to) turned into one for these devices:
-    /// `device.backend = "hardware"`, the first line of each key of `set` replaced by
+    /// `device.backend = "hardware"`, every line whose key is one of `set` replaced by
     /// `key = value` (`value` as TOML), and the `[hardware]` section appended. `Err` when it has
     /// a `[hardware]` section already or no `backend` key.
     pub fn hardware_config(&self, config_text: &str, set: &[(&str, String)]) -> Result<String, String> {
@@ -655,9 +655,8 @@ struct Feeds {
 impl Feeds {
     /// Copies the simulator's latest samples to the emulators; a simulated device in fault
     /// (a `[sim]` fault) keeps its emulator's last value, which then ages as the real one would.
-    fn publish(&self) {
-        let mut imus = self.sim_imus.clone();
-        for (sim, value) in imus.iter_mut().zip(&self.imus) {
+    fn publish(&mut self) {
+        for (sim, value) in self.sim_imus.iter_mut().zip(&self.imus) {
             if let Ok(s) = sim.read_orientation() {
                 let m = Measurement {
                     ypr: [s.value.yaw_deg, s.value.pitch_deg, s.value.roll_deg],
@@ -666,12 +665,12 @@ impl Feeds {
                 value.set(m);
             }
         }
-        for (mut sim, value) in [self.sim_front.clone(), self.sim_rear.clone()].into_iter().zip(&self.wrenches) {
+        for (sim, value) in [&mut self.sim_front, &mut self.sim_rear].into_iter().zip(&self.wrenches) {
             if let Ok(s) = sim.read_wrench() {
                 value.set(s.value);
             }
         }
-        if let Ok(s) = self.sim_cell.clone().read_force() {
+        if let Ok(s) = self.sim_cell.read_force() {
             self.load_cell.set(s.value);
         }
     }
@@ -680,7 +679,7 @@ impl Feeds {
 #[allow(clippy::too_many_arguments)]
 fn run_world(
     mut sim: Simulator,
-    feeds: Feeds,
+    mut feeds: Feeds,
     emulators: Devices,
     motor_mode: &AtomicBool,
     stop: &AtomicBool,
