@@ -34,7 +34,7 @@ fn an_unknown_key_is_named() {
 fn a_missing_key_is_named() {
     let e = error(&config_text(&[("f_max = 180.0\n", "")], ""));
     assert!(e.contains("missing field `f_max`"), "{e}");
-    let e = error(&config_text(&[("c_f = 9.36\n", "")], ""));
+    let e = error(&config_text(&[("c_f = 10.00\n", "")], ""));
     assert!(e.contains("missing field `c_f`"), "{e}");
     let e = error(&config_text(&[("kind = \"mfac\"", "kind = \"constant\"")], ""));
     assert!(e.contains("law.constant.fraction"), "{e}");

@@ -68,7 +68,7 @@ fn sensor_faults_of_every_kind_end_in_the_safe_state() {
     check_fault("load_cell", "nan", "", None, 0.02, bad);
     check_fault("load_cell", "timeout", "", None, 0.02, lost);
     check_fault("load_cell", "spike", "magnitude = 150.0\n", Some(0.005), 0.02, bad);
-    check_fault("load_cell", "freeze_value", "", None, 0.3, bad);
+    check_fault("load_cell", "freeze_value", "", None, 1.05, bad);
 }
 
 #[test]

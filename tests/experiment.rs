@@ -76,8 +76,8 @@ fn static_and_periodic_squat_reproduce_the_papers_orderings() {
     assert_eq!(String::from_utf8_lossy(&again.stderr).matches("done earlier, reusing").count(), 3);
     assert_eq!(std::fs::read_to_string(dir.join("summary.csv")).expect("csv"), before);
 
-    // Three periodic squat cycles.
-    let run = exo(&["experiment", "periodic-squat", "--subjects", "s1", "--out", o, "--periodic-s", "30"]);
+    // The paper's eight periodic squat cycles.
+    let run = exo(&["experiment", "periodic-squat", "--subjects", "s1", "--out", o]);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let dir = out.path().join("periodic-squat");
     for f in ["cycles.csv", "fig9-s1.png", "fig9-s1.svg", "fig10-s1.png", "fig10-s1.svg", "report.md"] {
@@ -89,10 +89,20 @@ fn static_and_periodic_squat_reproduce_the_papers_orderings() {
     assert!(constant.len() >= 2 && mfac.len() >= 2, "{} and {} cycles", constant.len(), mfac.len());
     let p = |c: &[Value], k: usize| num(&c[k]["mean_power_w"]);
     assert!(p(&constant, 0) > p(&mfac, 0), "first-cycle power: 15 % {} > MFAC {}", p(&constant, 0), p(&mfac, 0));
-    // MFAC's tension rises with V over the cycles.
+    // MFAC's tension rises with V over the cycles (from one cycle to the next the squat's depth,
+    // drawn within 5 %, moves the torque and so the tension as much as V's rise does).
     let peak = |k: usize| num(&mfac[k]["peak_tension_n"]);
     let v = |k: usize| num(&mfac[k]["v_gpr_end"]);
-    assert!(v(1) > v(0) && peak(1) > peak(0), "MFAC: V {} -> {}, peak tension {} -> {}", v(0), v(1), peak(0), peak(1));
+    let last = mfac.len() - 1;
+    assert!(mfac.len() == 8, "{} MFAC cycles", mfac.len());
+    assert!(
+        v(last) > v(0) && peak(last) > 1.2 * peak(0),
+        "MFAC: V {} -> {}, peak tension {} -> {}",
+        v(0),
+        v(last),
+        peak(0),
+        peak(last)
+    );
     let report = std::fs::read_to_string(dir.join("report.md")).expect("report");
     let ratio = p(&constant, 0) / p(&mfac, 0);
     assert_eq!(cell(&report, "1st-cycle mean power, 15 % / MFAC", 2), format!("{ratio:.2}x"));
@@ -264,6 +274,14 @@ fn table1_records_trains_through_exo_train_and_tabulates_its_report() {
     assert!(again.status.success());
     assert_eq!(std::fs::read_to_string(tmp.path().join("calls.txt")).unwrap().lines().count(), 1);
     assert_eq!(std::fs::read_to_string(dir.join("table1.csv")).unwrap(), csv);
+    // A trainer named relative to the caller's folder is found though it runs in the table's.
+    let relative = Command::new(env!("CARGO_BIN_EXE_exo"))
+        .current_dir(tmp.path())
+        .args(["experiment", "table1", "--subjects", "s1", "--out", "out-relative", "--exo-train", "./exo-train-good"])
+        .output()
+        .unwrap();
+    assert!(relative.status.success(), "{}", String::from_utf8_lossy(&relative.stderr));
+    assert_eq!(std::fs::read_to_string(tmp.path().join("out-relative/table1/table1.csv")).unwrap(), csv);
 }
 
 #[test]

@@ -4,9 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
+use exo_record::TickRecord;
 use exo_runtime::Config;
 use exo_runtime::{SimController, load_gpr};
-use exo_record::TickRecord;
 
 /// The repository root.
 pub fn repo() -> PathBuf {
@@ -83,7 +83,10 @@ pub fn path_str(p: &Path) -> String {
 pub fn realtime_ipc_config(dir: &Path, prefix: &str, device: &str, replace: &[(&str, &str)]) -> PathBuf {
     let model = repo().join("models/s1-default.gpr.json");
     let model_line = format!("gpr_model = {:?}", model.display().to_string());
-    let mut pairs = vec![("gpr_model = \"../models/s1-default.gpr.json\"", model_line.as_str()), ("pace = \"fast\"", "pace = \"realtime\"")];
+    let mut pairs = vec![
+        ("gpr_model = \"../models/s1-default.gpr.json\"", model_line.as_str()),
+        ("pace = \"fast\"", "pace = \"realtime\""),
+    ];
     pairs.extend_from_slice(replace);
     let toml = config_text(&pairs, &format!("[ipc]\nenabled = true\ndevice = \"{device}\"\nprefix = \"{prefix}\"\n"));
     let path = dir.join("device.toml");

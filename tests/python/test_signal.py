@@ -201,6 +201,13 @@ def test_rectify_envelope_normalize():
     np.testing.assert_allclose(es.normalize_mvc(v, 0.35, rest=0.05, clip=False), (v - 0.05) / 0.3, rtol=1e-15)
     np.testing.assert_allclose(es.normalize_mvc(v, 0.35, rest=0.05), np.clip((v - 0.05) / 0.3, 0, 1), rtol=1e-15)
     np.testing.assert_allclose(es.normalize_mvc(v, 0.5), np.clip(v / 0.5, 0, 1), rtol=1e-15)
+    # Power subtraction, against NumPy: the sign of x^2 - rest^2 kept unclipped, 0 below rest.
+    d = v**2 - 0.05**2
+    power = np.sign(d) * np.sqrt(np.abs(d) / (0.35**2 - 0.05**2))
+    np.testing.assert_allclose(es.normalize_mvc(v, 0.35, rest=0.05, clip=False, subtract="power"), power, rtol=1e-14)
+    np.testing.assert_allclose(es.normalize_mvc(v, 0.35, rest=0.05, subtract="power"), np.clip(power, 0, 1), rtol=1e-14)
+    # With no baseline both forms are eq 7 itself.
+    np.testing.assert_allclose(es.normalize_mvc(v, 0.5, subtract="power"), np.clip(v / 0.5, 0, 1), rtol=1e-15)
 
 
 def test_resample_to_matches_numpy_interp():
@@ -317,6 +324,12 @@ def test_emg_helper_errors():
         es.normalize_mvc([0.5], 0.1, rest=0.2)
     with pytest.raises(ValueError, match="mvc = inf is not finite"):
         es.normalize_mvc([0.5], np.inf)
+    with pytest.raises(ValueError, match=r"subtract must be 'amplitude' or 'power', got \"rms\""):
+        es.normalize_mvc([0.5], 1.0, subtract="rms")
+    with pytest.raises(ValueError, match="rest = -0.1 must be >= 0 to be subtracted in power"):
+        es.normalize_mvc([0.5], 1.0, rest=-0.1, subtract="power")
+    with pytest.raises(ValueError, match=r"x\[1\] = NaN is not finite"):
+        es.normalize_mvc([0.5, np.nan], 1.0, rest=0.1, subtract="power")
     with pytest.raises(ValueError, match=r"t_src must be strictly increasing, but t_src\[2\] = 0.5 follows t_src\[1\] = 1"):
         es.resample_to([0.0, 1.0, 0.5], [1.0, 2.0, 3.0], [0.2])
     with pytest.raises(ValueError, match=r"t_dst\[1\] = 2 lies outside the source range \[0, 1\]"):

@@ -101,6 +101,10 @@ def test_emg_chain_matches_scipy(recording):
     np.testing.assert_allclose(train.envelope(m.emg, FS_EMG), env, rtol=0, atol=1e-9)
     ref = np.clip(env / rec.mvc, 0.0, 1.0)
     np.testing.assert_allclose(train.activation(m.emg, FS_EMG, rec.mvc), ref, rtol=0, atol=1e-9)
+    # A rest level comes off in power: electrode noise adds to the muscle's signal in power.
+    rest = 0.05 * rec.mvc
+    ref_rest = np.sqrt(np.clip(env**2 - rest**2, 0.0, None) / (rec.mvc**2 - rest**2)).clip(0.0, 1.0)
+    np.testing.assert_allclose(train.activation(m.emg, FS_EMG, rec.mvc, rest), ref_rest, rtol=0, atol=1e-9)
     X, y = train.motion_samples(rec, m)
     np.testing.assert_allclose(y, np.interp(m.t_knee, m.t_emg, ref), rtol=0, atol=1e-9)
     np.testing.assert_array_equal(X[:, 0], m.knee_internal_torque)

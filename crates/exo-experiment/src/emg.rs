@@ -4,14 +4,15 @@
 //! 1 Hz low-pass), normalised by eq 7 with the subject's MVC and rest levels.
 
 use exo_sim::SubjectSpec;
-use exo_sim::record::{MvcTrials, training_envelope};
+use exo_sim::record::{MvcTrials, emg_normalization, training_envelope};
 
 use crate::ExperimentError;
 
 /// The EMG sample rate of the simulator, Hz.
 const EMG_RATE_HZ: f64 = 1000.0;
 
-/// A subject's EMG normalisation (eq 7): `M = (envelope - rest) / (mvc - rest)`, in [0, 1].
+/// A subject's EMG normalisation (eq 7, [`exo_sim::record::emg_normalization`]: the rest
+/// baseline taken off in power, divided by the MVC, in [0, 1]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EmgReference {
     /// The MVC level of the envelope, uV.
@@ -27,9 +28,7 @@ impl EmgReference {
         let signal = |e: exo_core::signal::SignalError| ExperimentError::Signal(e.to_string());
         let trials = MvcTrials::of(subject, seed).map_err(signal)?;
         let (mvc, rest) = (trials.mvc().map_err(signal)?, trials.rest);
-        if !(mvc.is_finite() && rest.is_finite() && mvc > rest) {
-            return Err(ExperimentError::Signal(format!("EMG reference: MVC {mvc} must exceed rest {rest}")));
-        }
+        emg_normalization(mvc, rest).map_err(|e| ExperimentError::Signal(format!("EMG reference: {e}")))?;
         Ok(Self { mvc, rest })
     }
 
@@ -45,6 +44,6 @@ impl EmgReference {
         let (lo, hi) = (t_src[0], t_src[t_src.len() - 1]);
         let t_dst: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
         let at = exo_core::signal::resample_to(&t_src, &env, &t_dst).map_err(signal)?;
-        Ok(at.into_iter().map(|x| ((x - self.rest) / (self.mvc - self.rest)).clamp(0.0, 1.0)).collect())
+        emg_normalization(self.mvc, self.rest).and_then(|n| n.normalize(&at)).map_err(signal)
     }
 }

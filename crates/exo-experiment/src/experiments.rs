@@ -284,7 +284,7 @@ pub fn run_experiment(experiment: Experiment, options: &ExperimentOptions) -> Re
                 // The eight cycles and one more rest, so the last cycle is as long as the others.
                 _ => (
                     options.periodic_s.map_or_else(
-                        || motion_duration(experiment.motion(), options.seed).map(|d| d + PERIODIC_TAIL_S),
+                        || motion_duration(experiment.motion(), subject, options.seed).map(|d| d + PERIODIC_TAIL_S),
                         Ok,
                     )?,
                     None,

@@ -47,7 +47,9 @@ pub mod notes {
     pub const STATIC_SQUAT_TIME: &str = "the unassisted time is set by C_F, which eq 10 (`exo calibrate-cf`) calibrates for this \
         (subject, GPR model) pair; the assisted times then follow from how far assistance lowers the GPR's activation estimate, \
         which the simulated subject's EMG-force map decides. Compare the true-V column: where V-GPR and true V agree, the gap is \
-        the simulated subject's, not the estimator's.";
+        the simulated subject's, not the estimator's. V-EMG follows the true V within about 1 %; V-GPR differs from it by \
+        the GPR's error at the held squat, which its training data see only at a few squat bottoms, where the activation's \
+        fluctuation n(t) has few independent samples: from -10 % to +10 % over seeds (`scripts/eq10_seeds.sh`).";
     /// The periodic squat's first-cycle power ratio.
     pub const SQUAT_POWER_RATIO: &str = "both laws' power sits on the floor the simulated drive pays to follow the knee at \
         pretension (the `none` law's row: the drum's Coulomb and viscous friction, `exo_sim::ActuatorParams::default`). Above \

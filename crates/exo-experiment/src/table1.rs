@@ -148,7 +148,14 @@ fn subject_cells(
         let model_rel = format!("models/{subject}.gpr.json");
         let report_rel = format!("{subject}.train.json");
         let seed = options.seed.to_string();
-        let run = Command::new(&options.exo_train)
+        // The trainer runs from the table's folder, so a path relative to ours is made absolute
+        // (a bare name is still looked up on PATH).
+        let program = if options.exo_train.components().count() > 1 {
+            std::path::absolute(&options.exo_train).unwrap_or_else(|_| options.exo_train.clone())
+        } else {
+            options.exo_train.clone()
+        };
+        let run = Command::new(&program)
             .current_dir(dir)
             .args([rec_name.as_str(), "--out", &model_rel, "--report", &report_rel, "--seed", &seed, "--quiet"])
             .output()

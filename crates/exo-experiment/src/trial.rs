@@ -410,11 +410,11 @@ pub fn trial_config(
     Ok(config)
 }
 
-/// The duration of one pass of `motion` (its plan's length), s.
-pub fn motion_duration(motion: &str, seed: u64) -> Result<f64, ExperimentError> {
+/// The duration of one pass of `motion` by `subject` (its plan's length), s.
+pub fn motion_duration(motion: &str, subject: &str, seed: u64) -> Result<f64, ExperimentError> {
     let kind = MotionKind::parse(motion)
         .ok_or_else(|| ExperimentError::Spec { field: "motion".into(), value: motion.to_owned() })?;
-    Ok(MotionPlan::new(kind, seed).duration())
+    Ok(MotionPlan::new(kind, exo_sim::subject_stream_seed(subject, seed)).duration())
 }
 
 /// Runs `spec` on `base` with the controller `exo-controller` deploys, lock-step.
@@ -448,6 +448,20 @@ pub fn run_trial_of(
             emg_time_ns.push((truth.time * 1e9).round() as u64);
         })
         .map_err(|e| ExperimentError::Run { trial: describe(spec), reason: e.to_string() })?;
+    // A session the supervisor ended is not the experiment's trial: its numbers would mix the
+    // law with the fault response.
+    if summary.faults != 0 {
+        let names: Vec<&str> = exo_record::fault::names(summary.faults).collect();
+        return Err(ExperimentError::Run {
+            trial: describe(spec),
+            reason: format!(
+                "the session ended in the fault state after {:.1} s (faults {:#x}: {})",
+                summary.sim_time_s,
+                summary.faults,
+                names.join(", ")
+            ),
+        });
+    }
     let subject = subject.ok_or_else(|| ExperimentError::Config("the configuration has no [sim] section".into()))?;
     // V-EMG: the recorded EMG through the paper's processing, then the controller's eq 8.
     let reference = EmgReference::of(&subject, spec.seed)?;

@@ -282,18 +282,30 @@ fn envelope<'py>(
     Ok(y.into_pyarray(py).into_any().unbind())
 }
 
-/// Eq 7 with a rest baseline: `(x - rest) / (mvc - rest)`, clipped to [0, 1] unless
-/// `clip=False`.
+/// Eq 7 with a rest baseline, clipped to [0, 1] unless `clip=False`: `subtract="amplitude"`
+/// gives `(x - rest) / (mvc - rest)`, `subtract="power"` gives
+/// `sqrt(x^2 - rest^2) / sqrt(mvc^2 - rest^2)` (the MFAC pipeline's: noise adds in power).
 #[pyfunction]
-#[pyo3(signature = (x, mvc, rest = 0.0, *, clip = true))]
+#[pyo3(signature = (x, mvc, rest = 0.0, *, clip = true, subtract = "amplitude"))]
 fn normalize_mvc<'py>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
     mvc: f64,
     rest: f64,
     clip: bool,
+    subtract: &str,
 ) -> PyResult<Py<PyAny>> {
-    let y = signal::normalize_mvc(&vec1(x, "x")?, mvc, rest, clip).map_err(value_error)?;
+    let subtraction = match subtract {
+        "amplitude" => signal::RestSubtraction::Amplitude,
+        "power" => signal::RestSubtraction::Power,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "subtract must be 'amplitude' or 'power', got {other:?}"
+            )));
+        }
+    };
+    let norm = signal::MvcNormalization::with_subtraction(mvc, rest, clip, subtraction).map_err(value_error)?;
+    let y = norm.normalize(&vec1(x, "x")?).map_err(value_error)?;
     Ok(y.into_pyarray(py).into_any().unbind())
 }
 

@@ -31,8 +31,12 @@ pub struct CheckSettings {
     pub wrench_max: f64,
     /// Consecutive identical IMU readings that mean a frozen IMU. Default 5.
     pub imu_stuck_ticks: u32,
-    /// Consecutive identical wrench or load cell readings that mean a frozen sensor (they are
-    /// quantized, so they may repeat for a few ticks at rest). Default 25.
+    /// Consecutive identical wrench or load cell readings that mean a frozen sensor. Default
+    /// 100 (1 s). They are quantized, so they repeat at rest: the iT-shoe's 0.5 N steps are
+    /// wider than its 0.15 N noise, and a still foot repeats all six channels from one tick to
+    /// the next with a probability of up to about 0.64, so 25 repeats came by chance about once
+    /// in 70 000 ticks (an unassisted static squat faulted after 50 s) and 100 come about once
+    /// in 1e19.
     pub value_stuck_ticks: u32,
 }
 
@@ -46,7 +50,7 @@ impl Default for CheckSettings {
             load_cell_max_n: 400.0,
             wrench_max: 2000.0,
             imu_stuck_ticks: 5,
-            value_stuck_ticks: 25,
+            value_stuck_ticks: 100,
         }
     }
 }

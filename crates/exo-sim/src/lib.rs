@@ -57,7 +57,7 @@ pub use motion::{MotionKind, MotionPlan, Posture};
 pub use ports::{SimActuator, SimClock, SimDeviceError, SimDevices, SimImu, SimLoadCell, SimWrenchSensor};
 pub use sensors::{ImuNoise, LoadCellSpec, WrenchSpec};
 pub use settings::{Pace, SimSettings, SimSettingsError, SubjectChoice, TEMPLATE_URDF};
-pub use subject::{ActivationMap, Physiology, Preset, SubjectSpec};
+pub use subject::{ActivationMap, Physiology, Preset, SubjectSpec, subject_stream_seed};
 
 use exo_hal::{ActuatorState, ErrorKind, Stamped};
 use faults::MAX_DELAY;
@@ -110,7 +110,8 @@ pub struct SimConfig {
     pub template_urdf: String,
     /// The motion.
     pub motion: MotionKind,
-    /// The seed of every random choice (motion variation, noise, mounts, heading).
+    /// The seed of every random choice (motion variation, noise, mounts, heading), mixed with
+    /// the subject's id ([`SubjectSpec::stream_seed`]).
     pub seed: u64,
     /// Whether the Exo-Muscle is worn (its mass on the leg, its tendon on the knee).
     pub device_worn: bool,
@@ -369,8 +370,8 @@ impl Simulator {
     /// every sensor once at t = 0.
     pub fn new(config: SimConfig) -> Result<Self, SimError> {
         config.validate()?;
-        let seed = config.seed;
         let spec = &config.subject;
+        let seed = spec.stream_seed(config.seed);
         let (model, lambda) = subject::leg_model(&config.template_urdf, &spec.body, config.device_worn)?;
         let device_mass = if config.device_worn { device_link_mass(&config.template_urdf)? } else { 0.0 };
         let body = Body::new(model, spec.body.mass_kg, device_mass)?;

@@ -25,7 +25,7 @@ use core::time::Duration;
 
 use exo_core::imu::{EulerYpr, ImuError, ImuJointEstimator, ImuLayout};
 use exo_core::pipeline::{KneeState, KneeTorquePipeline, PipelineConfig, PipelineError, PipelineInput};
-use exo_core::signal::{Band, Phase, butter, envelope, sosfilt};
+use exo_core::signal::{Band, MvcNormalization, Phase, RestSubtraction, butter, envelope, sosfilt};
 use exo_hal::{Clock, OrientationSensor, WrenchSensor};
 
 use crate::motion::{CALIBRATION_STANCE_S, MotionKind};
@@ -234,6 +234,13 @@ pub fn training_envelope(emg: &[f64], fs: f64) -> Result<Vec<f64>, exo_core::sig
     envelope(&sosfilt(&band, emg)?, &low, Phase::Zero)
 }
 
+/// Eq 7 as the MFAC pipeline applies it to an envelope: divided by the MVC level after the
+/// rest baseline is taken off in power ([`RestSubtraction::Power`]: the electrode noise adds to
+/// the muscle's signal in power), clamped to [0, 1]. `exo-train` normalises the same way.
+pub fn emg_normalization(mvc: f64, rest: f64) -> Result<MvcNormalization, exo_core::signal::SignalError> {
+    MvcNormalization::with_subtraction(mvc, rest, true, RestSubtraction::Power)
+}
+
 /// A subject's MVC and rest trials, as a lab records them before a session: the raw EMG of the
 /// MVC trial (1 kHz, rounded to the 0.1 uV `MVC_emg.csv` holds) and the mean envelope of a
 /// relaxed trial. Eq 7 normalises by the MVC trial's maximum envelope and this rest level.
@@ -249,7 +256,7 @@ impl MvcTrials {
     /// The trials of `subject`'s EMG for `seed` (their own stream of it).
     pub fn of(subject: &SubjectSpec, seed: u64) -> Result<Self, exo_core::signal::SignalError> {
         let p = &subject.physiology;
-        let mut synth = EmgSynth::new(p.emg_rms_at_mvc_uv, p.emg_baseline_uv, 1.0 / DT, Rng::stream(seed, 0x3c_0001))?;
+        let mut synth = EmgSynth::new(p.emg_rms_at_mvc_uv, p.emg_baseline_uv, 1.0 / DT, Rng::stream(subject.stream_seed(seed), 0x3c_0001))?;
         let n_mvc = (MVC_TRIAL_S / DT).round() as usize;
         // What the file holds, so that the MVC computed from these is the reader's.
         let samples = (0..n_mvc).map(|k| (synth.sample(mvc_profile(k as f64 * DT)) * 10.0).round() / 10.0).collect();
@@ -586,26 +593,27 @@ pub fn endurance_trial_id(level: f64) -> String {
 struct EmgDisplay {
     band: exo_core::signal::SosFilter,
     low: exo_core::signal::SosFilter,
-    mvc: f64,
-    rest: f64,
+    norm: MvcNormalization,
 }
 
 impl EmgDisplay {
     fn new(fs: f64, mvc: f64, rest: f64) -> Result<Self, RecordError> {
         let band = butter(4, Band::BandPass(20.0, 450.0), Some(fs))?;
         let low = butter(2, Band::LowPass(1.0), Some(fs))?;
+        // Unclamped: the subject sees how far above or below the level the display is.
+        let clamped = emg_normalization(mvc, rest)?;
+        let norm = MvcNormalization::with_subtraction(clamped.mvc(), clamped.rest(), false, RestSubtraction::Power)?;
         Ok(Self {
             band: exo_core::signal::SosFilter::new(&band),
             low: exo_core::signal::SosFilter::new(&low),
-            mvc,
-            rest,
+            norm,
         })
     }
 
     fn step(&mut self, emg: f64) -> f64 {
         let x = self.band.step(emg).unwrap_or(0.0).abs();
         let e = self.low.step(x).unwrap_or(0.0);
-        (e - self.rest) / (self.mvc - self.rest)
+        self.norm.apply(e)
     }
 }
 
@@ -661,7 +669,7 @@ pub fn record_endurance(
     let map = crate::ActivationMap::new(subject.physiology, lambda);
     let p = &subject.physiology;
     let theta = ENDURANCE_FLEXION_DEG.to_radians();
-    let mut seeds = options.seed ^ 0xE4D0_0001;
+    let mut seeds = subject.stream_seed(options.seed) ^ 0xE4D0_0001;
     let mut trials = Vec::new();
     let mut table = Csv::create(folder, ENDURANCE_TABLE, ENDURANCE_TABLE_HEADER)?;
     for (&level, id) in options.levels.iter().zip(&ids) {
@@ -745,7 +753,7 @@ pub fn record_endurance(
             bytes += c.finish()?;
         }
         let env = training_envelope(&emg_x, fs)?;
-        let m = exo_core::signal::normalize_mvc(&env, mvc, rest, true)?;
+        let m = emg_normalization(mvc, rest)?.normalize(&env)?;
         let measured =
             measure_hold(&emg_t, &m, level).map_err(|source| RecordError::Hold { trial: id.clone(), source })?;
         table.line(format_args!(
@@ -910,7 +918,7 @@ pub fn read_endurance(folder: &Path) -> Result<EnduranceRecording, EnduranceRead
         let (t, x) = read_emg_csv(&path, meta.rate_hz)?;
         let signal = |source| EnduranceReadError::Signal { path: path.clone(), source };
         let env = training_envelope(&x, meta.rate_hz).map_err(signal)?;
-        let m = exo_core::signal::normalize_mvc(&env, mvc, meta.rest, true).map_err(signal)?;
+        let m = emg_normalization(mvc, meta.rest).and_then(|n| n.normalize(&env)).map_err(signal)?;
         let hold = measure_hold(&t, &m, level).map_err(|source| EnduranceReadError::Hold {
             path: path.clone(),
             trial: id.clone(),

@@ -310,6 +310,13 @@ impl SubjectSpec {
         Self { id: id.to_owned(), body, physiology: Physiology::from_seed(&body, seed) }
     }
 
+    /// The seed of this subject's random streams in a run with seed `seed`: the run's seed mixed
+    /// with the id (FNV-1a), so that two subjects of one run fluctuate, move and are sensed
+    /// independently, as two people in a lab do, and each is the same in every run of `seed`.
+    pub fn stream_seed(&self, seed: u64) -> u64 {
+        subject_stream_seed(&self.id, seed)
+    }
+
     /// Checks the id and the physiology (height and mass are checked by the scaling).
     pub fn validate(&self) -> Result<(), SubjectError> {
         let ok = (1..=32).contains(&self.id.len())
@@ -319,6 +326,12 @@ impl SubjectSpec {
         }
         self.physiology.validate()
     }
+}
+
+/// [`SubjectSpec::stream_seed`] of the subject with id `id`.
+pub fn subject_stream_seed(id: &str, seed: u64) -> u64 {
+    let fnv = id.bytes().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+    seed ^ fnv
 }
 
 /// The link of the template that carries the Exo-Muscle's mass.

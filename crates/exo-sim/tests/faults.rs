@@ -205,8 +205,9 @@ fn a_drive_fault_is_reported_and_disables_the_output() {
     let mut sim = faulty(s, true);
     let mut d = sim.devices();
     sim.run_until(1.5).unwrap();
-    // Reel in 1 mm: about 80 N on the tendon, held by the drive's current.
-    d.actuator.set_position(-0.001).unwrap();
+    // Reel in to +1 mm: the tendon taut (how much is slack at the start depends
+    // on the standing knee angle), its tension held by the drive's current.
+    d.actuator.set_position(0.001).unwrap();
     sim.run_until(2.99).unwrap();
     assert!(sim.truth().actuator.tension > 20.0 && sim.truth().actuator.current.abs() > 0.1, "{:?}", sim.truth().actuator);
     assert!(d.actuator.state().unwrap().value.faults.is_empty());
@@ -214,7 +215,7 @@ fn a_drive_fault_is_reported_and_disables_the_output() {
     let state = d.actuator.state().unwrap().value;
     assert!(state.faults.contains(FaultFlags::DRIVE) && state.faults.contains(FaultFlags::OVER_TEMPERATURE));
     // Output disabled: no current, the tendon unloads towards slack whatever is commanded.
-    d.actuator.set_position(-0.002).unwrap();
+    d.actuator.set_position(-0.003).unwrap();
     sim.run_until(3.8).unwrap();
     assert_eq!(d.actuator.state().unwrap().value.current, 0.0);
     assert!(sim.truth().actuator.tension < 20.0, "{}", sim.truth().actuator.tension);

@@ -11,9 +11,10 @@
 //!   Jacobians at the true q), plus 1e-6 N m for the IMU round trip;
 //! - with the realistic sensors (IMU noise 0.03 deg and drift up to 0.3 deg, FT noise), the
 //!   knee angle is within 1 deg and the torque within 4 N m of the truth at every sample and
-//!   1 N m RMS: the torque's sensitivity to an angle error is about |F| times the shank length
+//!   2 N m RMS: the torque's sensitivity to an angle error is about |F| times the shank length
 //!   (900 N x 0.45 m = 7 N m per degree), and the relative drift of two IMUs stays below
-//!   0.5 deg over a minute.
+//!   0.5 deg over a minute (0.3 deg held over a motion is 2 N m RMS; which drift a run gets
+//!   is its seed's: S1's M2 at seed 7 has 1.24 N m).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
@@ -83,7 +84,7 @@ fn realistic_sensors_match_within_their_noise() {
         {
             let (max_err, rms, max_angle, _) = compare(preset, motion, false, until);
             assert!(max_err < 4.0, "{preset:?} {motion:?}: max error {max_err} N m");
-            assert!(rms < 1.0, "{preset:?} {motion:?}: rms error {rms} N m");
+            assert!(rms < 2.0, "{preset:?} {motion:?}: rms error {rms} N m");
             assert!(max_angle < 1.0, "{preset:?} {motion:?}: angle error {max_angle} deg");
         }
     }

@@ -57,8 +57,24 @@ impl EnvelopeFilter {
     }
 }
 
+/// How [`MvcNormalization`] removes the rest baseline before dividing by the MVC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RestSubtraction {
+    /// `M = (x - rest) / (mvc - rest)`: the baseline taken off the amplitude, as the
+    /// co-contraction study (`emg-stiffness-command-strategies.md`) does.
+    Amplitude,
+    /// `M = sqrt(x^2 - rest^2) / sqrt(mvc^2 - rest^2)`: the baseline taken off the power. Electrode
+    /// and amplifier noise is independent of the muscle's signal, so their powers add and an
+    /// amplitude estimate (RMS or rectified mean of a Gaussian signal) of the sum is
+    /// `sqrt(s^2 + n^2)`; subtracting in power recovers `s` without the bias at low levels that
+    /// amplitude subtraction leaves (Clancy, Morin & Merletti, J. Electromyogr. Kinesiol. 12,
+    /// 2002, Sec. 5). Below rest the clamped value is 0; unclamped, the sign of `x^2 - rest^2`
+    /// is kept.
+    Power,
+}
+
 /// Normalization by MVC, eq 7 (`M = EMG / MVC`) with an optional rest baseline subtracted
-/// first, as in the co-contraction study: `M = (x - rest) / (mvc - rest)`.
+/// first ([`RestSubtraction`]; with `rest = 0` both forms are eq 7 itself).
 ///
 /// Clamping: eq 7 defines `0 <= M <= 1`, and the fatigue model (eqs 8-9) needs M in that range,
 /// so with `clamp = true` values are clamped to [0, 1] (an envelope dipping below rest after
@@ -69,11 +85,23 @@ pub struct MvcNormalization {
     mvc: f64,
     rest: f64,
     clamp: bool,
+    subtraction: RestSubtraction,
 }
 
 impl MvcNormalization {
-    /// Validates `mvc > rest`, both finite.
+    /// Amplitude subtraction; validates `mvc > rest`, both finite.
     pub fn new(mvc: f64, rest: f64, clamp: bool) -> Result<Self, SignalError> {
+        Self::with_subtraction(mvc, rest, clamp, RestSubtraction::Amplitude)
+    }
+
+    /// Validates `mvc > rest`, both finite, and for [`RestSubtraction::Power`] `rest >= 0` (an
+    /// envelope level).
+    pub fn with_subtraction(
+        mvc: f64,
+        rest: f64,
+        clamp: bool,
+        subtraction: RestSubtraction,
+    ) -> Result<Self, SignalError> {
         if !mvc.is_finite() {
             return Err(SignalError::NonFinite {
                 name: "mvc",
@@ -89,22 +117,51 @@ impl MvcNormalization {
         if mvc <= rest {
             return Err(SignalError::MvcNotAboveRest { mvc, rest });
         }
-        Ok(Self { mvc, rest, clamp })
+        if subtraction == RestSubtraction::Power && rest < 0.0 {
+            return Err(SignalError::NegativeRest { rest });
+        }
+        Ok(Self {
+            mvc,
+            rest,
+            clamp,
+            subtraction,
+        })
+    }
+
+    /// The MVC level.
+    pub fn mvc(&self) -> f64 {
+        self.mvc
+    }
+
+    /// The rest level.
+    pub fn rest(&self) -> f64 {
+        self.rest
     }
 
     /// Normalizes one sample; the caller passes a finite value (NaN stays NaN).
     #[inline]
     pub fn apply(&self, x: f64) -> f64 {
-        let m = (x - self.rest) / (self.mvc - self.rest);
+        let m = match self.subtraction {
+            RestSubtraction::Amplitude => (x - self.rest) / (self.mvc - self.rest),
+            RestSubtraction::Power => {
+                let r2 = self.rest * self.rest;
+                let d = x * x - r2;
+                d.signum() * (d.abs() / (self.mvc * self.mvc - r2)).sqrt()
+            }
+        };
         if self.clamp { m.clamp(0.0, 1.0) } else { m }
+    }
+
+    /// Normalizes a whole signal, which must be finite.
+    pub fn normalize(&self, x: &[f64]) -> Result<Vec<f64>, SignalError> {
+        check_finite("x", x)?;
+        Ok(x.iter().map(|&v| self.apply(v)).collect())
     }
 }
 
-/// Normalizes a whole signal; see [`MvcNormalization`].
+/// Normalizes a whole signal with amplitude subtraction; see [`MvcNormalization`].
 pub fn normalize_mvc(x: &[f64], mvc: f64, rest: f64, clamp: bool) -> Result<Vec<f64>, SignalError> {
-    let norm = MvcNormalization::new(mvc, rest, clamp)?;
-    check_finite("x", x)?;
-    Ok(x.iter().map(|&v| norm.apply(v)).collect())
+    MvcNormalization::new(mvc, rest, clamp)?.normalize(x)
 }
 
 fn check_increasing(name: &'static str, t: &[f64], strict: bool) -> Result<(), SignalError> {

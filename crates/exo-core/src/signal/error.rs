@@ -139,6 +139,12 @@ pub enum SignalError {
         /// Rest level.
         rest: f64,
     },
+    /// A rest level below zero, which no envelope has, given to power subtraction.
+    #[error("rest = {rest} must be >= 0 to be subtracted in power")]
+    NegativeRest {
+        /// Rest level.
+        rest: f64,
+    },
     /// The power spectral density has no power in the band, so no median frequency exists.
     #[error(
         "pxx has zero total power in the band [{low}, {high}]; the median frequency is undefined"

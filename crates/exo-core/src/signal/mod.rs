@@ -23,7 +23,7 @@ mod spectral;
 pub use butter::{Band, MAX_ORDER, butter};
 pub use emg::{
     EnvelopeFilter, MvcNormalization, Phase, envelope, equally_spaced, equally_spaced_indices,
-    normalize_mvc, rectify, resample_to,
+    RestSubtraction, normalize_mvc, rectify, resample_to,
 };
 pub use error::SignalError;
 pub use sos::{Sos, SosFilter, sosfilt, sosfilt_zi, sosfiltfilt};

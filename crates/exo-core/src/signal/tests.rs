@@ -386,6 +386,30 @@ fn envelope_and_normalization() {
         normalize_mvc(&[-0.5, 0.3, 0.9], 0.5, 0.1, true).unwrap(),
         &[0.0, 0.5, 1.0]
     ));
+    // Power subtraction: a signal s with noise n of rest level r reads sqrt(s^2 + r^2) and is
+    // recovered exactly; below rest it clamps to 0, unclamped it keeps the sign.
+    let power = MvcNormalization::with_subtraction(5.0, 3.0, false, RestSubtraction::Power).unwrap();
+    assert!(close(
+        power.normalize(&[3.0, 5.0, 13.0f64.sqrt(), 0.0]).unwrap(),
+        &[0.0, 1.0, 0.5, -0.75]
+    ));
+    let signal = |s: f64| (s * s + 0.04f64).sqrt();
+    let p = MvcNormalization::with_subtraction(signal(1.0), 0.2, true, RestSubtraction::Power).unwrap();
+    for s in [0.0, 0.05, 0.2, 0.7, 1.0] {
+        assert!((p.apply(signal(s)) - s).abs() < 1e-15, "{s}");
+    }
+    assert_eq!(p.apply(0.1), 0.0);
+    assert_eq!(p.apply(3.0), 1.0);
+    assert_eq!(
+        MvcNormalization::with_subtraction(1.0, -0.1, true, RestSubtraction::Power)
+            .unwrap_err()
+            .to_string(),
+        "rest = -0.1 must be >= 0 to be subtracted in power"
+    );
+    assert_eq!(
+        power.normalize(&[1.0, f64::INFINITY]).unwrap_err().to_string(),
+        normalize_mvc(&[1.0, f64::INFINITY], 5.0, 3.0, false).unwrap_err().to_string()
+    );
     assert_eq!(
         normalize_mvc(&[1.0], 0.5, 0.5, true)
             .unwrap_err()

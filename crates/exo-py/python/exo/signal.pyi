@@ -57,9 +57,15 @@ def envelope(
     """Rectify, then Butterworth low-pass (sosfiltfilt if zero_phase, else sosfilt)."""
 
 def normalize_mvc(
-    x: _ArrayLike, mvc: float, rest: float = 0.0, *, clip: bool = True
+    x: _ArrayLike,
+    mvc: float,
+    rest: float = 0.0,
+    *,
+    clip: bool = True,
+    subtract: Literal["amplitude", "power"] = "amplitude",
 ) -> _F64:
-    """Eq 7 with baseline: (x - rest) / (mvc - rest), clipped to [0, 1] unless clip=False."""
+    """Eq 7 with baseline, clipped to [0, 1] unless clip=False: (x - rest) / (mvc - rest) with
+    subtract="amplitude", sqrt(x**2 - rest**2) / sqrt(mvc**2 - rest**2) with subtract="power"."""
 
 def resample_to(t_src: _ArrayLike, x: _ArrayLike, t_dst: _ArrayLike) -> _F64:
     """Linear interpolation onto t_dst (t_src strictly increasing, t_dst sorted, inside)."""

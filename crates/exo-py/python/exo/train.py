@@ -6,8 +6,9 @@ Semi-Rigid Knee Exoskeleton" (T-ASE 2025):
 1. EMG of the vastus lateralis (1000 Hz): Butterworth band-pass 20-450 Hz (N = 4 in SciPy's
    convention, i.e. 8 poles as 4 second-order sections; causal, as the paper makes only the
    envelope zero-phase), full-wave rectification, 2nd-order Butterworth low-pass at 1 Hz applied
-   forward and backward (zero phase), normalization by the MVC (eq 7, optional rest baseline,
-   clipped to [0, 1]).
+   forward and backward (zero phase), normalization by the MVC (eq 7, with the optional rest
+   baseline taken off in power, as electrode noise adds to the muscle's signal; clipped to
+   [0, 1]).
 2. Knee flexion angle and knee internal torque (eq 4) at 200 Hz; the activation is resampled
    (linear interpolation) onto the 200 Hz timestamps.
 3. Per motion pattern: first half for training, second half for testing; 250 equally spaced
@@ -59,7 +60,7 @@ PROCESSING = {
     "envelope_cutoff_hz": 1.0,
     "envelope_order": 2,
     "envelope_phase": "zero-phase (forward-backward)",
-    "normalization": "eq 7: (envelope - rest) / (mvc - rest), clipped to [0, 1]",
+    "normalization": "eq 7: sqrt(envelope^2 - rest^2) / sqrt(mvc^2 - rest^2), clipped to [0, 1]",
     "resampling": "linear interpolation of the activation onto the knee timestamps",
 }
 
@@ -331,8 +332,10 @@ def envelope(emg: np.ndarray, fs: float) -> np.ndarray:
 
 
 def activation(emg: np.ndarray, fs: float, mvc: float, rest: float = 0.0) -> np.ndarray:
-    """Muscle activation M (eq 7) of raw EMG: the envelope normalized by the MVC."""
-    return _signal.normalize_mvc(envelope(emg, fs), mvc, rest)
+    """Muscle activation M (eq 7) of raw EMG: the envelope normalized by the MVC, the rest level
+    taken off in power (``exo_sim::record::emg_normalization``, the simulator's and the
+    experiments' normalisation)."""
+    return _signal.normalize_mvc(envelope(emg, fs), mvc, rest, subtract="power")
 
 
 def motion_samples(rec: Recording, motion: Motion) -> Tuple[np.ndarray, np.ndarray]:
