@@ -26,10 +26,11 @@
 //! most `E_0 + Lambda_N E_1` with `E_j = 2 (h_j / 4)^(N+1) M_(N+1) / (N+1)!`, as for the std.
 //! To it the bound adds, in output units:
 //!
-//! - the rounding of the node values, `Lambda_N^2 (n + 16) u max c sum_i |alpha_i| k_i` (they are
-//!   computed as `c sum_i alpha_i exp(-d_0^2 / 2) exp(-d_1^2 / 2)`, one matrix product of the
-//!   per-axis exponentials, a few ulp per term from the exact path's `exp(-|d|^2 / 2)`; an error
-//!   `e` at the nodes is at most `Lambda_N^2 e` in the interpolant);
+//! - the rounding of the node values, `Lambda_N^2 (b + ceil(log2(n / b)) + 16) u max c sum_i
+//!   |alpha_i| k_i` (they are computed as `c sum_i alpha_i exp(-d_0^2 / 2) exp(-d_1^2 / 2)`,
+//!   matrix products of the per-axis exponentials over blocks of `b = 32` training points added
+//!   pairwise, a few ulp per term from the exact path's `exp(-|d|^2 / 2)`; an error `e` at the
+//!   nodes is at most `Lambda_N^2 e` in the interpolant);
 //! - the rounding of the coefficients and the recurrence (as for the std), of locating the query
 //!   in its cell (`2 M_1 16 u` per unit of `|u| + extent`, taken at the region's far corner) and
 //!   of `y_std s + y_mean`.
@@ -41,10 +42,10 @@
 //! exceeds it is not used. Only RBF kernels of two inputs get a table (Matern kernels have too
 //! few derivatives for this bound); queries outside the region (or any model without a table)
 //! use the exact kernel row. At build the table is compared with the exact path at one point of
-//! each cell. For the bundled 1000-point model (`||s||_H = 6.58`, `y_std = 0.14`): 5 x 4 cells
-//! of degree 16 (5780 coefficients), certified within 4.8e-10 of the activation (8.9e-11 the
-//! interpolation, 3.8e-10 the node values' worst-case rounding; the largest error measured
-//! against the exact path is 1.2e-12), built in about 2.5 ms at load, about 0.3 us per query.
+//! each cell. For the bundled 1000-point model (`||s||_H = 4.89`, `y_std = 0.136`): 3 x 3 cells
+//! of degree 16 (2601 coefficients), certified within 1.7e-10 of the activation (the largest
+//! error measured against the exact path is 1.3e-12), built in a few ms at load, about 0.3 us
+//! per query.
 
 use nalgebra::DMatrix;
 
@@ -59,6 +60,9 @@ use crate::table::{
 /// The largest certified error of the table's mean, in output units (for the bundled model,
 /// activation): the exact model is checked against scikit-learn to 1e-9.
 pub const MEAN_TABLE_TOLERANCE: f64 = 1e-9;
+
+/// Training points per block of the node values' products (see [`MeanTable::build`]).
+const NODE_BLOCK: usize = 32;
 
 /// A certified table of the predictive mean, ready to evaluate.
 #[derive(Debug, Clone)]
@@ -165,18 +169,40 @@ impl MeanTable {
             KernelFamily::Rbf.correlation(d * d)
         };
         // values[a][b] = sum_i alpha_i e0[a][i] e1[b][i], and with |alpha_i| beside it (the
-        // nodes' rounding): one product of (cells_0 m) x n by n x (2 cells_1 m).
-        let e0 = DMatrix::from_fn(u0.len(), n, |a, i| corr(u0[a], x0[i]));
+        // nodes' rounding): products of (cells_0 m) x b by b x (2 cells_1 m) over blocks of b
+        // training points, added pairwise, so each value's summation error is that of b terms
+        // and a tree of depth log2(n / b), not of n terms.
         let m1 = u1.len();
-        let mut w = DMatrix::zeros(n, 2 * m1);
-        for b in 0..m1 {
-            for i in 0..n {
-                let e = corr(u1[b], x1[i]);
-                w[(i, b)] = alpha[i] * e;
-                w[(i, m1 + b)] = alpha[i].abs() * e;
+        let mut partial: Vec<DMatrix<f64>> = (0..n)
+            .step_by(NODE_BLOCK)
+            .map(|start| {
+                let end = (start + NODE_BLOCK).min(n);
+                let e0 = DMatrix::from_fn(u0.len(), end - start, |a, i| corr(u0[a], x0[start + i]));
+                let mut w = DMatrix::zeros(end - start, 2 * m1);
+                for b in 0..m1 {
+                    for i in 0..end - start {
+                        let e = corr(u1[b], x1[start + i]);
+                        w[(i, b)] = alpha[start + i] * e;
+                        w[(i, m1 + b)] = alpha[start + i].abs() * e;
+                    }
+                }
+                e0 * w
+            })
+            .collect();
+        let mut depth = 0;
+        while partial.len() > 1 {
+            let mut sums = Vec::with_capacity(partial.len().div_ceil(2));
+            let mut pairs = partial.into_iter();
+            while let Some(a) = pairs.next() {
+                sums.push(match pairs.next() {
+                    Some(b) => a + b,
+                    None => a,
+                });
             }
+            partial = sums;
+            depth += 1;
         }
-        let products = e0 * w;
+        let products = partial.pop()?;
         let mut coefficients = Vec::with_capacity(count);
         let mut values = vec![0.0; m * m];
         let mut node_magnitude: f64 = 0.0;
@@ -201,7 +227,8 @@ impl MeanTable {
             .fold(0.0, f64::max);
         let lebesgue = lebesgue_constant(degree);
         let interpolation = interpolation_bound(degree, widths, derivative_bound(norm, c, m));
-        let nodes = lebesgue * lebesgue * (n + 16) as f64 * UNIT_ROUNDOFF * node_magnitude;
+        let terms = NODE_BLOCK.min(n) + depth + 16;
+        let nodes = lebesgue * lebesgue * terms as f64 * UNIT_ROUNDOFF * node_magnitude;
         let evaluation = evaluation_rounding(degree, coef_sum, coef_sum);
         let extent =
             lo[0].abs() + lo[1].abs() + widths[0] * cells[0] as f64 + widths[1] * cells[1] as f64;

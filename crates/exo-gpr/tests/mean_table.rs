@@ -69,7 +69,6 @@ fn worst_error(model: &mut GprModel, queries: usize, margin: f64, seed: u64) -> 
 }
 
 #[test]
-#[ignore = "the refitted bundled model's mean table misses its 1e-9 bound on the std table's 3 x 3 cells, so the loader keeps the exact mean; the cells need refining when the bound fails"]
 fn the_bundled_model_gets_a_mean_table_whose_bound_holds() {
     let mut model = bundled();
     let layout = model.mean_table_layout().expect("no mean table").clone();
