@@ -201,9 +201,9 @@ def test_rectify_envelope_normalize():
     np.testing.assert_allclose(es.normalize_mvc(v, 0.35, rest=0.05, clip=False), (v - 0.05) / 0.3, rtol=1e-15)
     np.testing.assert_allclose(es.normalize_mvc(v, 0.35, rest=0.05), np.clip((v - 0.05) / 0.3, 0, 1), rtol=1e-15)
     np.testing.assert_allclose(es.normalize_mvc(v, 0.5), np.clip(v / 0.5, 0, 1), rtol=1e-15)
-    # Power subtraction, against NumPy: the sign of x^2 - rest^2 kept unclipped, 0 below rest.
-    d = v**2 - 0.05**2
-    power = np.sign(d) * np.sqrt(np.abs(d) / (0.35**2 - 0.05**2))
+    # Power subtraction, against NumPy: 0 below rest clipped, linear below it unclipped.
+    full = 0.35**2 - 0.05**2
+    power = np.where(v >= 0.05, np.sqrt(np.clip(v**2 - 0.05**2, 0, None) / full), (v - 0.05) / np.sqrt(full))
     np.testing.assert_allclose(es.normalize_mvc(v, 0.35, rest=0.05, clip=False, subtract="power"), power, rtol=1e-14)
     np.testing.assert_allclose(es.normalize_mvc(v, 0.35, rest=0.05, subtract="power"), np.clip(power, 0, 1), rtol=1e-14)
     # With no baseline both forms are eq 7 itself.

@@ -284,7 +284,8 @@ fn envelope<'py>(
 
 /// Eq 7 with a rest baseline, clipped to [0, 1] unless `clip=False`: `subtract="amplitude"`
 /// gives `(x - rest) / (mvc - rest)`, `subtract="power"` gives
-/// `sqrt(x^2 - rest^2) / sqrt(mvc^2 - rest^2)` (the MFAC pipeline's: noise adds in power).
+/// `sqrt(x^2 - rest^2) / sqrt(mvc^2 - rest^2)` (the MFAC pipeline's: noise adds in power;
+/// below rest, unclipped, `(x - rest) / sqrt(mvc^2 - rest^2)`).
 #[pyfunction]
 #[pyo3(signature = (x, mvc, rest = 0.0, *, clip = true, subtract = "amplitude"))]
 fn normalize_mvc<'py>(

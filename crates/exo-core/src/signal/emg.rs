@@ -68,8 +68,9 @@ pub enum RestSubtraction {
     /// amplitude estimate (RMS or rectified mean of a Gaussian signal) of the sum is
     /// `sqrt(s^2 + n^2)`; subtracting in power recovers `s` without the bias at low levels that
     /// amplitude subtraction leaves (Clancy, Morin & Merletti, J. Electromyogr. Kinesiol. 12,
-    /// 2002, Sec. 5). Below rest the clamped value is 0; unclamped, the sign of `x^2 - rest^2`
-    /// is kept.
+    /// 2002, Sec. 5). Below rest the clamped value is 0; unclamped, it continues linearly,
+    /// `(x - rest) / sqrt(mvc^2 - rest^2)`, so the map stays increasing and is eq 7 itself when
+    /// `rest = 0`.
     Power,
 }
 
@@ -145,8 +146,12 @@ impl MvcNormalization {
             RestSubtraction::Amplitude => (x - self.rest) / (self.mvc - self.rest),
             RestSubtraction::Power => {
                 let r2 = self.rest * self.rest;
-                let d = x * x - r2;
-                d.signum() * (d.abs() / (self.mvc * self.mvc - r2)).sqrt()
+                let full = self.mvc * self.mvc - r2;
+                if x >= self.rest {
+                    ((x * x - r2) / full).sqrt()
+                } else {
+                    (x - self.rest) / full.sqrt()
+                }
             }
         };
         if self.clamp { m.clamp(0.0, 1.0) } else { m }

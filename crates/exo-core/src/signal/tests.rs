@@ -387,7 +387,7 @@ fn envelope_and_normalization() {
         &[0.0, 0.5, 1.0]
     ));
     // Power subtraction: a signal s with noise n of rest level r reads sqrt(s^2 + r^2) and is
-    // recovered exactly; below rest it clamps to 0, unclamped it keeps the sign.
+    // recovered exactly; below rest it clamps to 0, unclamped it continues linearly.
     let power = MvcNormalization::with_subtraction(5.0, 3.0, false, RestSubtraction::Power).unwrap();
     assert!(close(
         power.normalize(&[3.0, 5.0, 13.0f64.sqrt(), 0.0]).unwrap(),
@@ -399,6 +399,9 @@ fn envelope_and_normalization() {
         assert!((p.apply(signal(s)) - s).abs() < 1e-15, "{s}");
     }
     assert_eq!(p.apply(0.1), 0.0);
+    // With no rest level it is eq 7 itself, below zero too.
+    let eq7 = MvcNormalization::with_subtraction(0.5, 0.0, false, RestSubtraction::Power).unwrap();
+    assert!(close(eq7.normalize(&[-0.1, 0.0, 0.2, 0.6]).unwrap(), &[-0.2, 0.0, 0.4, 1.2]));
     assert_eq!(p.apply(3.0), 1.0);
     assert_eq!(
         MvcNormalization::with_subtraction(1.0, -0.1, true, RestSubtraction::Power)
