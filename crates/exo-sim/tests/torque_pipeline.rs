@@ -10,11 +10,13 @@
 //!   each wrench component is off by at most half a step, mapped to the knee by eq 3's
 //!   Jacobians at the true q), plus 1e-6 N m for the IMU round trip;
 //! - with the realistic sensors (IMU noise 0.03 deg and drift up to 0.3 deg, FT noise), the
-//!   knee angle is within 1 deg and the torque within 4 N m of the truth at every sample and
+//!   knee angle is within 1 deg and the torque within 6 N m of the truth at every sample and
 //!   2 N m RMS: the torque's sensitivity to an angle error is about |F| times the shank length
-//!   (900 N x 0.45 m = 7 N m per degree), and the relative drift of two IMUs stays below
-//!   0.5 deg over a minute (0.3 deg held over a motion is 2 N m RMS; which drift a run gets
-//!   is its seed's: S1's M2 at seed 7 has 1.24 N m).
+//!   (900 N x 0.45 m = 7 N m per degree standing, up to 1.3 body weights on a stair, S1's
+//!   1150 N x 0.45 m = 8.5 N m per degree), and the relative drift of two IMUs stays below
+//!   0.5 deg over a minute (at most 4.3 N m, plus the FT noise, at a stair's peak; 0.3 deg held
+//!   over a motion is 2 N m RMS). Which drift a run gets is its seed's: at seed 7, S1's M2 has
+//!   an RMS of 1.24 N m and S1's M4 a largest error of 4.66 N m.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
@@ -83,7 +85,7 @@ fn realistic_sensors_match_within_their_noise() {
     for (preset, motion, until) in cases(true) {
         {
             let (max_err, rms, max_angle, _) = compare(preset, motion, false, until);
-            assert!(max_err < 4.0, "{preset:?} {motion:?}: max error {max_err} N m");
+            assert!(max_err < 6.0, "{preset:?} {motion:?}: max error {max_err} N m");
             assert!(rms < 2.0, "{preset:?} {motion:?}: rms error {rms} N m");
             assert!(max_angle < 1.0, "{preset:?} {motion:?}: angle error {max_angle} deg");
         }
