@@ -13,10 +13,10 @@
 //!   knee angle is within 1 deg and the torque within 6 N m of the truth at every sample and
 //!   2 N m RMS: the torque's sensitivity to an angle error is about |F| times the shank length
 //!   (900 N x 0.45 m = 7 N m per degree standing, up to 1.3 body weights on a stair, S1's
-//!   1150 N x 0.45 m = 8.5 N m per degree), and the relative drift of two IMUs stays below
-//!   0.5 deg over a minute (at most 4.3 N m, plus the FT noise, at a stair's peak; 0.3 deg held
-//!   over a motion is 2 N m RMS). Which drift a run gets is its seed's: at seed 7, S1's M2 has
-//!   an RMS of 1.24 N m and S1's M4 a largest error of 4.66 N m.
+//!   1150 N x 0.45 m = 8.5 N m per degree), and the relative drift of two IMUs, each drifting
+//!   up to 0.3 deg, is at most 0.6 deg (5.1 N m at a stair's peak; 0.3 deg held over a motion
+//!   is 2 N m RMS). Which drift a run gets is its seed's: at seed 7, S1's M2 has an RMS of
+//!   1.24 N m and S1's M4 a largest error of 4.66 N m.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 mod common;
