@@ -124,7 +124,7 @@ fn check_subject(subject: &str, model: &Path) {
 }
 
 #[test]
-#[ignore = "fails at seed 0: V-GPR reaches 0.8 8 % after S1's true V (the GPR's error at the held squat); scripts/eq10_seeds.sh"]
+#[ignore = "fails at seed 0 (V-GPR reaches 0.8 8 % after S1's true V, the GPR's error at the held squat): run by scripts/calibrate_cf_all.sh; scripts/eq10_seeds.sh measures it over seeds"]
 fn s1_calibrated_c_f_tracks_the_true_fatigue() {
     check_subject("s1", &repo().join("models/s1-default.gpr.json"));
 }
