@@ -3,6 +3,7 @@
 //! `exo-train`'s data go through: 20-450 Hz band-pass, rectification, zero-phase 2nd-order
 //! 1 Hz low-pass), normalised by eq 7 with the subject's MVC and rest levels.
 
+use exo_core::signal::MvcNormalization;
 use exo_sim::SubjectSpec;
 use exo_sim::record::{MvcTrials, emg_normalization, training_envelope};
 
@@ -15,10 +16,7 @@ const EMG_RATE_HZ: f64 = 1000.0;
 /// baseline taken off in power, divided by the MVC, in [0, 1]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EmgReference {
-    /// The MVC level of the envelope, uV.
-    pub mvc: f64,
-    /// The rest baseline of the envelope, uV.
-    pub rest: f64,
+    norm: MvcNormalization,
 }
 
 impl EmgReference {
@@ -27,9 +25,19 @@ impl EmgReference {
     pub fn of(subject: &SubjectSpec, seed: u64) -> Result<Self, ExperimentError> {
         let signal = |e: exo_core::signal::SignalError| ExperimentError::Signal(e.to_string());
         let trials = MvcTrials::of(subject, seed).map_err(signal)?;
-        let (mvc, rest) = (trials.mvc().map_err(signal)?, trials.rest);
-        emg_normalization(mvc, rest).map_err(|e| ExperimentError::Signal(format!("EMG reference: {e}")))?;
-        Ok(Self { mvc, rest })
+        let norm = emg_normalization(trials.mvc().map_err(signal)?, trials.rest)
+            .map_err(|e| ExperimentError::Signal(format!("EMG reference: {e}")))?;
+        Ok(Self { norm })
+    }
+
+    /// The MVC level of the envelope, uV.
+    pub fn mvc(&self) -> f64 {
+        self.norm.mvc()
+    }
+
+    /// The rest baseline of the envelope, uV.
+    pub fn rest(&self) -> f64 {
+        self.norm.rest()
     }
 
     /// The normalised envelope of the raw EMG `emg_uv` (stamped `time_ns`, 1 kHz) at times `t`
@@ -44,6 +52,6 @@ impl EmgReference {
         let (lo, hi) = (t_src[0], t_src[t_src.len() - 1]);
         let t_dst: Vec<f64> = t.iter().map(|&x| x.clamp(lo, hi)).collect();
         let at = exo_core::signal::resample_to(&t_src, &env, &t_dst).map_err(signal)?;
-        emg_normalization(self.mvc, self.rest).and_then(|n| n.normalize(&at)).map_err(signal)
+        self.norm.normalize(&at).map_err(signal)
     }
 }
