@@ -601,8 +601,7 @@ impl EmgDisplay {
         let band = butter(4, Band::BandPass(20.0, 450.0), Some(fs))?;
         let low = butter(2, Band::LowPass(1.0), Some(fs))?;
         // Unclamped: the subject sees how far above or below the level the display is.
-        let clamped = emg_normalization(mvc, rest)?;
-        let norm = MvcNormalization::with_subtraction(clamped.mvc(), clamped.rest(), false, RestSubtraction::Power)?;
+        let norm = emg_normalization(mvc, rest)?.with_clamp(false);
         Ok(Self {
             band: exo_core::signal::SosFilter::new(&band),
             low: exo_core::signal::SosFilter::new(&low),

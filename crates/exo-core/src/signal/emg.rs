@@ -129,6 +129,11 @@ impl MvcNormalization {
         })
     }
 
+    /// The same normalization, clamped to [0, 1] or not.
+    pub fn with_clamp(self, clamp: bool) -> Self {
+        Self { clamp, ..self }
+    }
+
     /// The MVC level.
     pub fn mvc(&self) -> f64 {
         self.mvc

@@ -399,6 +399,7 @@ fn envelope_and_normalization() {
         assert!((p.apply(signal(s)) - s).abs() < 1e-15, "{s}");
     }
     assert_eq!(p.apply(0.1), 0.0);
+    assert!(p.with_clamp(false).apply(0.1) < 0.0 && p.with_clamp(false).with_clamp(true) == p);
     // With no rest level it is eq 7 itself, below zero too.
     let eq7 = MvcNormalization::with_subtraction(0.5, 0.0, false, RestSubtraction::Power).unwrap();
     assert!(close(eq7.normalize(&[-0.1, 0.0, 0.2, 0.6]).unwrap(), &[-0.2, 0.0, 0.4, 1.2]));
