@@ -388,13 +388,15 @@ fn envelope_and_normalization() {
     ));
     // Power subtraction: a signal s with noise n of rest level r reads sqrt(s^2 + r^2) and is
     // recovered exactly; below rest it clamps to 0, unclamped it continues linearly.
-    let power = MvcNormalization::with_subtraction(5.0, 3.0, false, RestSubtraction::Power).unwrap();
+    let power =
+        MvcNormalization::with_subtraction(5.0, 3.0, false, RestSubtraction::Power).unwrap();
     assert!(close(
         power.normalize(&[3.0, 5.0, 13.0f64.sqrt(), 0.0]).unwrap(),
         &[0.0, 1.0, 0.5, -0.75]
     ));
     let signal = |s: f64| (s * s + 0.04f64).sqrt();
-    let p = MvcNormalization::with_subtraction(signal(1.0), 0.2, true, RestSubtraction::Power).unwrap();
+    let p =
+        MvcNormalization::with_subtraction(signal(1.0), 0.2, true, RestSubtraction::Power).unwrap();
     for s in [0.0, 0.05, 0.2, 0.7, 1.0] {
         assert!((p.apply(signal(s)) - s).abs() < 1e-15, "{s}");
     }
@@ -402,7 +404,10 @@ fn envelope_and_normalization() {
     assert!(p.with_clamp(false).apply(0.1) < 0.0 && p.with_clamp(false).with_clamp(true) == p);
     // With no rest level it is eq 7 itself, below zero too.
     let eq7 = MvcNormalization::with_subtraction(0.5, 0.0, false, RestSubtraction::Power).unwrap();
-    assert!(close(eq7.normalize(&[-0.1, 0.0, 0.2, 0.6]).unwrap(), &[-0.2, 0.0, 0.4, 1.2]));
+    assert!(close(
+        eq7.normalize(&[-0.1, 0.0, 0.2, 0.6]).unwrap(),
+        &[-0.2, 0.0, 0.4, 1.2]
+    ));
     assert_eq!(p.apply(3.0), 1.0);
     assert_eq!(
         MvcNormalization::with_subtraction(1.0, -0.1, true, RestSubtraction::Power)
@@ -411,8 +416,13 @@ fn envelope_and_normalization() {
         "rest = -0.1 must be >= 0 to be subtracted in power"
     );
     assert_eq!(
-        power.normalize(&[1.0, f64::INFINITY]).unwrap_err().to_string(),
-        normalize_mvc(&[1.0, f64::INFINITY], 5.0, 3.0, false).unwrap_err().to_string()
+        power
+            .normalize(&[1.0, f64::INFINITY])
+            .unwrap_err()
+            .to_string(),
+        normalize_mvc(&[1.0, f64::INFINITY], 5.0, 3.0, false)
+            .unwrap_err()
+            .to_string()
     );
     assert_eq!(
         normalize_mvc(&[1.0], 0.5, 0.5, true)
