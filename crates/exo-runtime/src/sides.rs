@@ -437,15 +437,22 @@ impl<C: Clock, L: LoadCell, A: TendonActuator> ForceSide<C, L, A> {
     /// Allocation-free.
     pub fn step(&mut self, link: &LoopLink) {
         let started = Instant::now();
+        self.step_untimed(link);
+        self.compute = started.elapsed().as_secs_f64();
+    }
+
+    /// [`Self::step`] without measuring its compute time ([`Self::compute_time`] keeps the last
+    /// measured step's). Lock-step simulation reports the time of one step per control tick;
+    /// two clock reads on each of the other nine were a twentieth of its loop.
+    pub fn step_untimed(&mut self, link: &LoopLink) {
         let now = self.clock.now();
         let output = self.guarded_output(link, now);
         self.force.step(&self.clock, &mut self.load_cell, &mut self.actuator, &output);
         link.publish_readings(self.force.readings());
         link.report_faults(self.force.take_faults());
-        self.compute = started.elapsed().as_secs_f64();
     }
 
-    /// Compute time of the last step, s.
+    /// Compute time of the last measured step, s.
     pub fn compute_time(&self) -> f64 {
         self.compute
     }
@@ -558,7 +565,8 @@ impl SimController {
         self.control.apply_command(command)
     }
 
-    /// Compute time of the last force-loop step, s.
+    /// Compute time of the force-loop step of the last control tick (the steps between are not
+    /// timed), s.
     pub fn force_compute_time(&self) -> f64 {
         self.force.compute_time()
     }
@@ -588,7 +596,12 @@ impl SimController {
     /// threads), a simulator step. Allocation-free after start-up (MFAC's Clarabel aside).
     pub fn step_ms(&mut self) -> Result<(), ControllerError> {
         self.ticked = self.steps.is_multiple_of(u64::from(FORCE_STEPS_PER_TICK));
-        self.force.step(&self.link);
+        // The force step of each tick is timed: the one [`Self::force_compute_time`] reports.
+        if self.ticked {
+            self.force.step(&self.link);
+        } else {
+            self.force.step_untimed(&self.link);
+        }
         if self.ticked {
             self.control.run(&self.link);
         }
