@@ -1,6 +1,7 @@
-//! `exo experiment`: the paper's static and periodic squat on S1, through the command line,
-//! checked for their files, the orderings the paper reports, a report whose numbers are those
-//! of the data, the reuse of finished trials, and its refusals of bad arguments.
+//! `exo experiment`: the MFAC paper's static and periodic squat on S1 and the upper-limb paper's
+//! trials, through the command line, checked for their files, the orderings the papers report, a
+//! report whose numbers are those of the data, the reuse of finished trials, and its refusals of
+//! bad arguments.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::Path;
@@ -320,4 +321,69 @@ fn table1_names_a_trainer_that_fails_is_missing_or_writes_a_bad_report() {
         .unwrap();
     let e = stderr(&run);
     assert!(!run.status.success() && e.contains("table1 needs exo-train: pip install 'exo[train]'"), "{e}");
+}
+
+#[test]
+fn upper_limb_writes_tables_12_13_figures_and_a_report_of_its_own_data() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = out.path().to_str().expect("utf-8");
+    let run = exo(&["experiment", "upper-limb", "--out", o]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("upper-limb PID condition 2: running"), "progress on stderr");
+    let dir = out.path().join("upper-limb");
+    for f in [
+        "summary.csv",
+        "summary.json",
+        "report.md",
+        "fig12-pid.png",
+        "fig12-pid.svg",
+        "fig14-fuzzy.png",
+        "tables.svg",
+        "none-c1.csv",
+        "pid-c3.csv",
+        "fuzzy-c2.csv",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} written");
+    }
+    let rows = summary(&dir);
+    let get = |law: &str, c: u64| {
+        rows.iter().find(|r| r["law"] == law && r["condition"] == c).unwrap_or_else(|| panic!("no {law} c{c} row"))
+    };
+    // The arm's static load at 90 deg, from the human alone; with a law, human and exoskeleton
+    // share it (static equilibrium), however they split it.
+    let load = num(&get("none", 1)["hold_mean_human_nm"]);
+    assert!((10.0..20.0).contains(&load), "the arm and exoskeleton weigh {load} N m at 90 deg");
+    for law in ["pid", "fuzzy"] {
+        let [c1, c2, c3] = [1, 2, 3].map(|c| get(law, c));
+        let m = |r: &Value, k: &str| num(&r[k]);
+        // Sec. 3 / Table 12: condition 2 tracks worst, by RMSE and by MAE (the maximum).
+        assert!(m(c2, "rmse_deg") > m(c1, "rmse_deg") && m(c2, "rmse_deg") > m(c3, "rmse_deg"), "{law}");
+        assert!(m(c2, "mae_deg") > m(c1, "mae_deg") && m(c2, "mae_deg") > m(c3, "mae_deg"), "{law}");
+        for r in [c1, c2, c3] {
+            assert!(m(r, "mae_deg") >= m(r, "rmse_deg"), "eq 9 is a maximum: {r}");
+            let shared = m(r, "hold_mean_human_nm") + m(r, "hold_mean_exo_nm");
+            assert!((shared - load).abs() < 0.02 * load, "{law}: human + exoskeleton {shared} vs the load {load}");
+        }
+        // The weakened human gives less of the hold with the assistance than without.
+        assert!(m(c3, "mat_human_nm") < m(c2, "mat_human_nm"), "{law}");
+    }
+    // Tracking with a law beats the weakened human alone.
+    assert!(num(&get("pid", 2)["rmse_deg"]) < num(&get("none", 2)["rmse_deg"]));
+    // The series: the exoskeleton's torque within Table 8's flexion range, none without a law.
+    let series = std::fs::read_to_string(dir.join("fuzzy-c3.csv")).expect("series");
+    let mut lines = series.lines();
+    assert_eq!(lines.next(), Some("t_s,desired_deg,flexion_deg,error_deg,human_torque_nm,exo_torque_nm"));
+    let exo_torque: Vec<f64> =
+        lines.map(|l| l.split(',').nth(5).expect("6 columns").parse().expect("number")).collect();
+    assert_eq!(exo_torque.len(), 2000, "20 s at 100 Hz");
+    assert!(exo_torque.iter().all(|t| (-42.0..=72.5).contains(t)));
+    let alone = std::fs::read_to_string(dir.join("none-c2.csv")).expect("series");
+    assert!(alone.lines().skip(1).all(|l| l.ends_with(",0.000000")), "no exoskeleton torque without a law");
+    // The report's numbers are the data's.
+    let report = std::fs::read_to_string(dir.join("report.md")).expect("report");
+    assert_eq!(cell(&report, "1", 3), format!("{:.4}", num(&get("pid", 1)["rmse_deg"])));
+    assert_eq!(cell(&report, "1", 6), format!("{:.4}", num(&get("pid", 1)["mae_deg"])));
+    assert_eq!(cell(&report, "1", 2), "0.7829", "Table 12, reconstructed");
+    assert_eq!(cell(&report, "PID: condition 2 tracks worst (RMSE and MAE)", 3), "yes");
+    assert!(report.contains("## Why the simulation differs from the paper"), "every gap over 25 % explained");
 }

@@ -1,6 +1,6 @@
 //! `exo experiment static-squat|periodic-squat|stairs|all`: the MFAC paper's experiments of
-//! Sec. IV (Figs. 7, 9, 10) on the simulated subjects, with their data, figures and report
-//! (exo-experiment).
+//! Sec. IV (Figs. 7, 9, 10) on the simulated subjects, and `upper-limb`, the upper-limb paper's
+//! Sec. 3 on the simulated arm, with their data, figures and report (exo-experiment).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -12,8 +12,8 @@ use exo_experiment::{Experiment, ExperimentOptions, SubjectModel};
 #[derive(Args)]
 pub struct ExperimentArgs {
     /// table1 (GPR RMSE per subject and motion, Table I), static-squat (Fig. 7), periodic-squat
-    /// (Figs. 9-10a), stairs (Figs. 9-10b), all, or sweep (a population of wearers across laws
-    /// and w_r).
+    /// (Figs. 9-10a), stairs (Figs. 9-10b), upper-limb (the upper-limb paper's Tables 12-13,
+    /// Figs. 12 and 14), all, or sweep (a population of wearers across laws and w_r).
     name: String,
     /// Output folder (created if missing); a re-run reuses the trials already in it.
     #[arg(long, default_value = "exo-experiments")]
@@ -81,10 +81,18 @@ pub fn run(args: &ExperimentArgs) -> Result<(), String> {
     if args.name == "sweep" {
         return sweep(args);
     }
+    if args.name == "upper-limb" {
+        let started = std::time::Instant::now();
+        upper_limb(args)?;
+        eprintln!("exo experiment: done in {:.1} s", started.elapsed().as_secs_f64());
+        return Ok(());
+    }
     let experiments = match args.name.as_str() {
         "all" | "table1" => Experiment::ALL.to_vec(),
         name => vec![Experiment::parse(name).ok_or_else(|| {
-            format!("the experiment must be table1, static-squat, periodic-squat, stairs, all or sweep, got '{name}'")
+            format!(
+                "the experiment must be table1, static-squat, periodic-squat, stairs, upper-limb, all or sweep, got '{name}'"
+            )
         })?],
     };
     let mut options = ExperimentOptions::new(&args.out).map_err(|e| e.to_string())?;
@@ -140,12 +148,27 @@ pub fn run(args: &ExperimentArgs) -> Result<(), String> {
         reports.push(outcome.report);
     }
     if args.name == "all" {
+        reports.push(upper_limb(args)?);
         let path = args.out.join("report.md");
         std::fs::write(&path, reports.join("\n")).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         println!("report: {}", path.display());
     }
     eprintln!("exo experiment: done in {:.1} s", started.elapsed().as_secs_f64());
     Ok(())
+}
+
+/// `exo experiment upper-limb`: Ali & Tokhi's two laws at Table 9's conditions; its report.
+fn upper_limb(args: &ExperimentArgs) -> Result<String, String> {
+    let mut options = exo_experiment::UpperLimbOptions::new(&args.out);
+    options.threads = args.threads;
+    let outcome = exo_experiment::run_upper_limb(&options).map_err(|e| e.to_string())?;
+    println!(
+        "upper-limb: {} trials, {} files under {}",
+        outcome.rows.len(),
+        outcome.files.len(),
+        args.out.join("upper-limb").display()
+    );
+    Ok(outcome.report)
 }
 
 /// `exo experiment table1`: records and trains every subject, tabulates the RMSEs; its report.

@@ -10,6 +10,7 @@ mod parallel;
 pub mod sweep;
 pub mod table1;
 pub mod trial;
+pub mod upper_limb;
 
 use std::path::PathBuf;
 
@@ -22,6 +23,7 @@ pub use sweep::{
     sweep_trials, write_sweep,
 };
 pub use table1::{Table1Options, Table1Outcome, Table1Row, find_exo_train, run_table1};
+pub use upper_limb::{UpperLimbLaw, UpperLimbOptions, UpperLimbOutcome, UpperLimbRow, run_upper_limb};
 pub use trial::{Base, Cycle, LawSpec, Metrics, Series, SubjectModel, Trial, TrialSpec, run_trial, run_trial_of};
 
 /// Why an experiment could not run or write its results.

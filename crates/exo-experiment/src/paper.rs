@@ -73,3 +73,62 @@ pub mod notes {
         above M_th so the rests do not recover); the paper's text gives neither Fig. 9's V nor its activation levels, so \
         which cannot be told. Nothing was changed to match.";
 }
+
+/// The values Ali & Tokhi (`upper-limb-extended-fuzzy.md`, Sec. 3) report, for
+/// `exo experiment upper-limb`.
+pub mod upper_limb {
+    /// Table 12, reconstructed (see [`notes::TABLE_12_RECONSTRUCTION`]): per condition 1-3,
+    /// (PID RMSE, fuzzy RMSE, PID MAE, fuzzy MAE), deg.
+    pub const TABLE_12: [[f64; 4]; 3] =
+        [[0.7829, 0.4911, 1.848, 1.208], [1.061, 0.5809, 2.236, 1.432], [0.6229, 0.4294, 1.80, 1.052]];
+
+    /// Table 12's (RMSE, MAE) of one law (`pid`, else the fuzzy controller) at `condition` 1-3.
+    pub fn table_12(pid: bool, condition: u8) -> (f64, f64) {
+        let row = TABLE_12[usize::from(condition.clamp(1, 3)) - 1];
+        if pid { (row[0], row[2]) } else { (row[1], row[3]) }
+    }
+
+    /// "The MAT values need by shoulder joint at first and second conditions is nearly to 15.4Nm", N m.
+    pub const HOLD_HUMAN_UNASSISTED_NM: f64 = 15.4;
+    /// Condition 3 with PID: the human's hold torque, N m.
+    pub const HOLD_HUMAN_ASSISTED_PID_NM: f64 = 11.9;
+    /// Condition 3 with PID: the exoskeleton's hold torque, N m.
+    pub const HOLD_EXO_PID_NM: f64 = 3.55;
+    /// PID's RMSE and MAE over the fuzzy controller's ("nearly 50 %" higher).
+    pub const PID_OVER_FUZZY_ERROR: f64 = 1.5;
+    /// The fuzzy controller's exoskeleton torque over PID's ("about 29 % higher").
+    pub const FUZZY_OVER_PID_EXO_TORQUE: f64 = 1.29;
+
+    /// Why the simulation differs where it does by more than [`super::EXPLAIN_ABOVE`].
+    pub mod notes {
+        /// How Table 12's damaged digits were restored.
+        pub const TABLE_12_RECONSTRUCTION: &str = "the digits before the decimal point of seven cells are lost \
+            ('.848', '.061', '6229', '.80', '.208', '.432', '.052'). Restored: MAE is eq 9, a maximum, so no MAE can be \
+            below its trial's RMSE, and the text gives condition 3's PID MAE as 'about 1.80'; that makes the fuzzy MAEs \
+            1.208, 1.432, 1.052 (0.208 etc. would lie below their RMSEs; 2.208 etc. would make PID the better law, against \
+            the text's 'about 50 % higher') and PID's condition 1 MAE 1.848. PID's condition 2 RMSE is 1.061: the text has \
+            condition 2 worst, so above condition 1's 0.7829, and below its own MAE 2.236. '6229' is 0.6229, between the \
+            fuzzy 0.4294 and PID's condition 1.";
+        /// Tracking errors.
+        pub const TRACKING: &str = "tracking: the paper's errors include what it calls the signal builder's 'graphical \
+            issue' (Fig. 13): a fluctuation of up to 1 deg of its desired trajectory during the movement, which the \
+            simulation's minimum-jerk trajectory does not have; the amplitude and timing of Fig. 11 and the gains of \
+            Tables 10-11 are not in the text, so both are exo's (`exo_sim::arm::trajectory`, `PidGains::FLEXION`, \
+            `ExtendedFuzzyGains::FLEXION`, chosen once, not tuned to these tables). The orderings (rows below) are what \
+            the model can reproduce; the magnitudes are set by those unknowns.";
+        /// Condition 3 against condition 1.
+        pub const CONDITION_3: &str = "condition 3 against 1: here the assistive torque gives back exactly the share \
+            the weakened human lost ((1 - s) / s of its torque, s = 0.7), so condition 3 is condition 1 again and ties \
+            with it instead of beating it. The paper's condition 3 tracks 20 % (PID) and 13 % (fuzzy) better than its \
+            condition 1, which needs more than the lost share; the text does not say how its assistive torque was formed.";
+        /// Holding torques.
+        pub const HOLD_TORQUE: &str = "holding torque: in this model each law drives the exoskeleton at every \
+            condition (Table 12 lists both laws at each), and its integral (PID) or de-weight part (fuzzy) carries most of \
+            the arm's weight, so the human holds what remains and the exoskeleton's share is far above the paper's. The \
+            paper's own numbers say its exoskeleton gave nothing in conditions 1 and 2: there the human's 15.4 N m is the \
+            whole static load, as condition 3's 11.9 + 3.55 = 15.45 N m shows. Its two laws still differ in conditions \
+            1-2 (Table 12), which can only be if the law also shaped the human's own torque; the text does not describe \
+            that coupling, so it is not modelled. The simulated arm and exoskeleton need the 'human alone' row's torque \
+            to hold at 90 deg; the paper's humanoid (its Table 1) is not in the text.";
+    }
+}

@@ -20,7 +20,7 @@ fn trial(condition: Condition, law: ExoLaw) -> Trial {
 fn condition_2_tracks_worst_and_the_assistance_restores_full_strength_with_either_law() {
     let alone = trial(Condition::Weakened, ExoLaw::None);
     eprintln!(
-        "the weakened human alone: RMSE {:.3} deg, MAE {:.3} deg, hold {:.2} N m",
+        "the weakened human alone: RMSE {:.3} deg, MAE (max) {:.3} deg, hold {:.2} N m",
         alone.rmse_deg, alone.mae_deg, alone.hold_human_torque
     );
     let limits = TABLE_8[FLEXION];
@@ -28,7 +28,7 @@ fn condition_2_tracks_worst_and_the_assistance_restores_full_strength_with_eithe
         let [c1, c2, c3] = Condition::ALL.map(|c| trial(c, law));
         for (k, t) in [&c1, &c2, &c3].into_iter().enumerate() {
             eprintln!(
-                "{} condition {}: RMSE {:.3} deg, MAE {:.3} deg, hold: human {:.2} N m, exoskeleton {:.2} N m",
+                "{} condition {}: RMSE {:.3} deg, MAE (max) {:.3} deg, hold: human {:.2} N m, exoskeleton {:.2} N m",
                 law.name(),
                 k + 1,
                 t.rmse_deg,

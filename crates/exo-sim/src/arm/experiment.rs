@@ -3,7 +3,9 @@
 //! one exoskeleton law on the flexion joint, and the paper's measures of it:
 //!
 //! - RMSE, eq 8: `sqrt(mean((theta - theta_d)^2))` over the whole trial;
-//! - MAE, eq 9: `mean(|theta - theta_d|)`;
+//! - MAE, eq 9: the paper's *maximum* absolute error, `max(|theta - theta_d|)` (its text names it
+//!   "Maximum Absolute Error"; the equation is mislabelled MAT). The mean absolute error is kept
+//!   beside it ([`Trial::mean_abs_error_deg`]), not a measure of the paper;
 //! - MAT, eq 10 as the text uses it ("the torque required to maintain the shoulder joint at the
 //!   static position"): the largest |torque| of the human's shoulder and of the exoskeleton
 //!   during the static hold (the trajectory's last, still part).
@@ -56,8 +58,10 @@ pub struct Trial {
     pub exo_torque: Vec<f64>,
     /// Eq 8 over the trial, deg.
     pub rmse_deg: f64,
-    /// Eq 9 over the trial, deg.
+    /// Eq 9 over the trial: the largest |theta - theta_d|, deg.
     pub mae_deg: f64,
+    /// The mean |theta - theta_d| over the trial, deg (not one of the paper's measures).
+    pub mean_abs_error_deg: f64,
     /// Largest |human shoulder torque| during the static hold, N m.
     pub hold_human_torque: f64,
     /// Largest |exoskeleton torque| during the static hold, N m.
@@ -129,6 +133,7 @@ pub fn run_trial(
         let deg = error.to_degrees();
         sum_sq += deg * deg;
         sum_abs += deg.abs();
+        trial.mae_deg = trial.mae_deg.max(deg.abs());
         if state.time >= hold_from {
             trial.hold_human_torque = trial.hold_human_torque.max(state.human_torque[FLEXION].abs());
             trial.hold_exo_torque = trial.hold_exo_torque.max(state.exo_torque[FLEXION].abs());
@@ -143,6 +148,6 @@ pub fn run_trial(
     }
     let n = steps.max(1) as f64;
     trial.rmse_deg = (sum_sq / n).sqrt();
-    trial.mae_deg = sum_abs / n;
+    trial.mean_abs_error_deg = sum_abs / n;
     Ok(trial)
 }
