@@ -70,6 +70,28 @@ def test_periodic_squat_has_cycles_and_the_papers_ordering(tmp_path):
     assert c.groupby("law")["cycle"].count().eq(8).all(), c
 
 
+def test_upper_limb_returns_tables_12_13_as_frames_equal_to_its_files(tmp_path):
+    results = exo.experiments.run("upper-limb", out=tmp_path)
+    assert list(results) == ["upper-limb"]
+    r = results["upper-limb"]
+    assert r.folder == tmp_path / "upper-limb"
+    # Both laws at the three conditions, the human alone at conditions 1 and 2.
+    assert sorted(zip(r.summary.law, r.summary.condition)) == sorted(
+        [("none", 1), ("none", 2)] + [(law, c) for law in ("pid", "fuzzy") for c in (1, 2, 3)]
+    )
+    rows = json.loads((r.folder / "summary.json").read_text())
+    for row in rows:
+        frame = r.summary[(r.summary.law == row["law"]) & (r.summary.condition == row["condition"])]
+        assert frame.rmse_deg.item() == pytest.approx(row["rmse_deg"], abs=1e-6)
+        series = r.series[(row["law"], row["condition"])]
+        # Eq 8 from the 100 Hz series is the 1 kHz trial's RMSE to within its sampling.
+        assert (series.error_deg**2).mean() ** 0.5 == pytest.approx(row["rmse_deg"], rel=0.02)
+        assert series.error_deg.abs().max() <= row["mae_deg"] + 1e-6
+    pid = r.summary.set_index(["law", "condition"]).loc["pid"]
+    assert pid.rmse_deg[2] > max(pid.rmse_deg[1], pid.rmse_deg[3]), "condition 2 tracks worst"
+    assert "Table 12" in r.report and any(f.suffix == ".png" for f in r.files)
+
+
 def test_without_out_the_frames_outlive_the_temporary_folder():
     r = exo.experiments.run("static-squat", stop_v=0.2)["static-squat"]
     assert not r.folder.exists()
@@ -79,7 +101,7 @@ def test_without_out_the_frames_outlive_the_temporary_folder():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(names="squats"), "experiment must be table1, static-squat, periodic-squat, stairs or all, got 'squats'"),
+        (dict(names="squats"), "experiment must be table1, static-squat, periodic-squat, stairs, upper-limb or all, got 'squats'"),
         (dict(names="static-squat", subjects=["s9"]), "subject must be s1, s2, s3, got 's9'"),
         (dict(names="static-squat", stop_v=1.5), "stop_v must be in (0, 1), got '1.5'"),
         (dict(names="static-squat", w_r=float("nan")), "w_r must be within [0, 1], got 'NaN'"),

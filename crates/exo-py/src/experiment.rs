@@ -41,6 +41,9 @@ fn on_worker<R: Send>(py: Python<'_>, f: impl Fn() -> R + Sync + Send) -> PyResu
     py.detach(|| exo_experiment::on_worker(f)).ok_or_else(|| value_error("the trial's worker stored no result"))
 }
 
+/// One experiment's results as Python gets them: `(name, folder, files, report)`.
+type Ran = (String, PathBuf, Vec<PathBuf>, String);
+
 /// `run(names, out, subjects, seed, threads, config, models, c_f, stop_v, periodic_s, w_r,
 /// progress)`: runs the named experiments into `out`; per experiment `(name, folder, files,
 /// report)`.
@@ -61,7 +64,7 @@ fn run(
     periodic_s: Option<f64>,
     w_r: Option<f64>,
     progress: bool,
-) -> PyResult<Vec<(String, PathBuf, Vec<PathBuf>, String)>> {
+) -> PyResult<Vec<Ran>> {
     let experiments = names
         .iter()
         .map(|n| {
@@ -112,6 +115,17 @@ fn table1(
     let options = exo_experiment::Table1Options { out: out.clone(), subjects, seed, exo_train, threads, progress };
     let outcome = py.detach(|| exo_experiment::run_table1(&options)).map_err(value_error)?;
     Ok((out.join("table1"), outcome.files, outcome.report))
+}
+
+/// `upper_limb(out, threads)`: the upper-limb paper's trials (both laws at Table 9's conditions,
+/// the human alone) into `OUT/upper-limb`; `(folder, files, report)`.
+#[pyfunction]
+#[pyo3(signature = (out, threads))]
+fn upper_limb(py: Python<'_>, out: PathBuf, threads: usize) -> PyResult<(PathBuf, Vec<PathBuf>, String)> {
+    let mut options = exo_experiment::UpperLimbOptions::new(&out);
+    options.threads = threads;
+    let outcome = py.detach(|| exo_experiment::run_upper_limb(&options)).map_err(value_error)?;
+    Ok((out.join("upper-limb"), outcome.files, outcome.report))
 }
 
 /// `sweep_spec(population, seed, laws, w_r, motion, duration_s)`: the sweep's spec as JSON,
@@ -229,6 +243,7 @@ pub fn register(py: Python<'_>, parent: &Bound<'_, PyModule>) -> PyResult<()> {
     let m = PyModule::new(py, "_experiment")?;
     m.add_function(wrap_pyfunction!(run, &m)?)?;
     m.add_function(wrap_pyfunction!(table1, &m)?)?;
+    m.add_function(wrap_pyfunction!(upper_limb, &m)?)?;
     m.add_function(wrap_pyfunction!(sweep_spec, &m)?)?;
     m.add_function(wrap_pyfunction!(sweep_trials, &m)?)?;
     m.add_function(wrap_pyfunction!(sweep_calibrate, &m)?)?;

@@ -1,4 +1,5 @@
-"""The MFAC paper's experiments (Sec. IV: Figs. 7, 9, 10) from Python, as pandas DataFrames.
+"""The papers' experiments from Python, as pandas DataFrames: the MFAC paper's (Table I; Sec. IV:
+Figs. 7, 9, 10) and the upper-limb paper's (Sec. 3: Tables 12-13, Figs. 12 and 14).
 
 ``run(...)`` runs them with exo-experiment, the same code as ``exo experiment`` (the controller
 ``exo-controller`` deploys, lock-step, on the simulated subjects), into ``out`` (a temporary
@@ -11,10 +12,14 @@ folder if none is given), and reads its files back::
     squat.series[("s1", "mfac")]       # the 100 Hz series: tension, p, E, V-GPR, V-EMG, true V ...
     print(squat.report)                # the paper's values beside the simulation's
 
-``run("all")`` runs the four: ``table1`` (Table I: each subject's motions recorded, its GPR
+``run("all")`` runs the five: ``table1`` (Table I: each subject's motions recorded, its GPR
 fitted by ``exo-train``, the RMSE per motion and split; its ``summary`` is the table, and the
-models it leaves under ``OUT/table1/models`` serve S2 and S3 in the others) and the three of
-Sec. IV; the periodic ones also have ``cycles`` (per-cycle mean power, peak tension, V). Runs are deterministic for a seed, and a re-run into the same ``out`` reuses
+models it leaves under ``OUT/table1/models`` serve S2 and S3 in the others), the three of
+Sec. IV (the periodic ones also have ``cycles``: per-cycle mean power, peak tension, V) and
+``upper-limb`` (the exoskeleton's PID and extended fuzzy laws at Table 9's three conditions and
+the human alone, on the simulated arm; ``summary`` has one row per (law, condition) with RMSE,
+MAE and MAT, eqs 8-10, and ``series[("pid", 3)]`` is a trial's 100 Hz series; ``subjects`` and
+the MFAC settings do not apply to it). Runs are deterministic for a seed, and a re-run into the same ``out`` reuses
 every trial whose inputs are unchanged. The GIL is released while the trials run. A refused
 setting raises ValueError naming it.
 """
@@ -35,7 +40,7 @@ if TYPE_CHECKING:
 __all__ = ["EXPERIMENTS", "ExperimentResult", "run"]
 
 #: The experiments ``run`` knows, in the paper's order.
-EXPERIMENTS = ("table1", "static-squat", "periodic-squat", "stairs")
+EXPERIMENTS = ("table1", "static-squat", "periodic-squat", "stairs", "upper-limb")
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -51,6 +56,7 @@ class ExperimentResult:
     cycles: "pd.DataFrame"
     #: ``(subject, law)`` -> the trial's 100 Hz series, indexed by time ``t_s`` (s); ``law`` is
     #: ``none``, ``constant`` or ``mfac`` (the file's name; ``summary`` labels them ``15%``, ``MFAC``).
+    #: For ``upper-limb``: ``(law, condition)``, law ``none``, ``pid`` or ``fuzzy``, condition 1-3.
     series: Dict[Tuple[str, str], "pd.DataFrame"] = field(repr=False)
     #: ``report.md``: the paper's values beside the simulation's, with the reason of every gap.
     report: str = field(repr=False)
@@ -76,6 +82,13 @@ def _read(name: str, folder: Path, files: List[Path], report: str) -> Experiment
     if name == "table1":
         table = pd.read_csv(folder / "table1.csv")
         return ExperimentResult(name, folder, table, pd.DataFrame(), {}, report, [Path(f) for f in files])
+    if name == "upper-limb":
+        summary = pd.read_csv(folder / "summary.csv")
+        trials = {
+            (row.law, int(row.condition)): pd.read_csv(folder / row.series).set_index("t_s")
+            for row in summary.itertuples()
+        }
+        return ExperimentResult(name, folder, summary, pd.DataFrame(), trials, report, [Path(f) for f in files])
     summary = pd.read_csv(folder / "summary.csv")
     cycles_path = folder / "cycles.csv"
     cycles = pd.read_csv(cycles_path) if cycles_path.is_file() else pd.DataFrame()
@@ -104,8 +117,8 @@ def run(
     w_r: Optional[float] = None,
     progress: bool = False,
 ) -> Dict[str, ExperimentResult]:
-    """Runs the named experiments (``"static-squat"``, ``"periodic-squat"``, ``"stairs"``, a list
-    of them, or ``"all"``) and returns their results by name.
+    """Runs the named experiments (``"table1"``, ``"static-squat"``, ``"periodic-squat"``,
+    ``"stairs"``, ``"upper-limb"``, a list of them, or ``"all"``) and returns their results by name.
 
     ``subjects``: of ``s1``, ``s2``, ``s3`` (S2 and S3 need ``models``, trained by ``exo-train``);
     ``out``: the output folder (kept; a temporary one, removed, when None: the DataFrames are
@@ -136,7 +149,10 @@ def run(
                 os.fspath(folder), list(subjects), int(seed), _exo_train(), int(threads), bool(progress)
             )
             results["table1"] = _read("table1", Path(d), files, report)
-        rest = [n for n in names if n != "table1"]
+        if "upper-limb" in names:
+            d, files, report = _native.upper_limb(os.fspath(folder), int(threads))
+            results["upper-limb"] = _read("upper-limb", Path(d), files, report)
+        rest = [n for n in names if n not in ("table1", "upper-limb")]
         if not rest:
             return results
         done = _native.run(
