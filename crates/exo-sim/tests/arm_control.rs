@@ -62,3 +62,42 @@ fn a_trial_is_deterministic_and_bad_durations_are_refused() {
         assert!(run_trial(Condition::WeakenedAssisted, law, ArmSettings::default(), bad, 2.0, 1).is_err(), "{bad}");
     }
 }
+
+#[test]
+fn in_the_fatigue_condition_the_assisted_human_tires_less_and_the_exoskeleton_takes_the_growing_deficit() {
+    use exo_sim::arm::FlexionTrajectory;
+    use exo_sim::arm::experiment::{FatigueCondition, run_fatigue_trial};
+    let trajectory = FlexionTrajectory { repetitions: 4, ..FlexionTrajectory::default() };
+    let settings = ArmSettings { trajectory, ..ArmSettings::default() };
+    let fatigue = FatigueCondition::shoulder().unwrap();
+    let run = |law, assist| run_fatigue_trial(law, assist, settings, fatigue, 100).unwrap();
+    let alone = run(ExoLaw::None, false);
+    let deficit = run(ExoLaw::None, true);
+    assert_eq!(alone.cycles.len(), 4);
+    assert_eq!(alone.trial.time.len(), 4 * 40 * 10, "4 cycles of 40 s at 10 Hz");
+    for (k, (a, d)) in alone.cycles.iter().zip(&deficit.cycles).enumerate() {
+        eprintln!("cycle {}: alone {a:?}\n         deficit {d:?}", k + 1);
+    }
+    for w in alone.cycles.windows(2) {
+        // Unassisted: fatigue accumulates over the cycles, strength falls, tracking worsens.
+        assert!(w[1].v_end_of_hold > w[0].v_end_of_hold && w[1].strength_end_of_hold < w[0].strength_end_of_hold);
+        assert!(w[1].rmse_deg > w[0].rmse_deg);
+    }
+    for (w, (a, d)) in deficit.cycles.windows(2).zip(alone.cycles.iter().zip(&deficit.cycles).skip(1)) {
+        // Assisting the deficit: the exoskeleton's share grows with fatigue, the human holds
+        // less and tires less, and the tracking stays that of the fresh human.
+        assert!(w[1].hold_exo_torque > w[0].hold_exo_torque && w[1].hold_human_torque < w[0].hold_human_torque);
+        assert!(d.v_end_of_hold < a.v_end_of_hold && d.rmse_deg < a.rmse_deg);
+        assert!((w[1].rmse_deg - w[0].rmse_deg).abs() < 1e-3 * w[0].rmse_deg);
+    }
+    assert!((0.9..1.0).contains(&alone.cycles[3].strength_end_of_hold), "{:?}", alone.cycles[3]);
+    // The laws carry most of the arm's weight themselves (conditions 1-3): the human's shoulder
+    // stays below eq 8's threshold, so it does not tire at all.
+    for law in [ExoLaw::Pid(PidGains::FLEXION), ExoLaw::ExtendedFuzzy(ExtendedFuzzyGains::FLEXION)] {
+        let t = run(law, true);
+        assert!(t.fatigue.iter().all(|v| *v < 1e-9), "{}", law.name());
+        assert!(t.cycles.iter().all(|c| c.hold_human_torque < 0.08 * 115.0), "{}", law.name());
+    }
+    let bad = FatigueCondition { strength_loss: 1.0, ..fatigue };
+    assert!(run_fatigue_trial(ExoLaw::None, true, settings, bad, 1).unwrap_err().to_string().contains("strength_loss"));
+}

@@ -17,6 +17,11 @@
 //! human's command that the weakened human no longer gives: `(1 - s) / s` times the human's
 //! torque, `s` the human's strength (0.7: the remaining 30 %). [`ExoLaw::None`] is the arm with
 //! no exoskeleton torque at all.
+//!
+//! Beyond the paper (its stated future work), [`run_fatigue_trial`] runs a fourth condition: a
+//! human whose strength falls with fatigue (eq 8 of the MFAC paper on the shoulder's
+//! activation, [`FatigueCondition`]) over repeated raise-hold-lower-rest cycles, the
+//! exoskeleton assisting the deficit as it grows.
 
 use super::control::{ControlInput, ExtendedFuzzy, ExtendedFuzzyGains, Pid, PidGains};
 use super::{ArmError, ArmSettings, ArmSim, Condition, DT, FLEXION, StepStatus};
@@ -150,4 +155,192 @@ pub fn run_trial(
     trial.rmse_deg = (sum_sq / n).sqrt();
     trial.mean_abs_error_deg = sum_abs / n;
     Ok(trial)
+}
+
+/// The shoulder flexors' `C_F` of eq 8 (MFAC paper), s: eq 10 on the endurance the
+/// shoulder's power model of Frey-Law & Avin (Ergonomics 53, 2010) gives at the arm's holding
+/// activation, `ET = 14.86 s * f^-1.83` at `f` = 12.5 / 115 (the hold's torque over Table 8's
+/// flexion capacity) = 0.109, about 860 s: `C_F = f ET / -ln(1 - 0.993)` = 18.9 s.
+pub const SHOULDER_C_F_S: f64 = 18.9;
+
+/// The activation threshold `M_th` of eq 8 for the shoulder: the knee model's 0.08
+/// (`exo_sim::Physiology`); we have no source for the shoulder's.
+pub const SHOULDER_M_TH: f64 = 0.08;
+
+/// Strength lost at `V = 1`: the fully fatigued human is Table 9's weakened one (70 %).
+pub const FATIGUE_STRENGTH_LOSS: f64 = 0.3;
+
+/// The fatigue condition, beyond the paper (its stated future work): the human starts at full
+/// strength and loses it with fatigue, `s = 1 - loss * V`, `V` from eq 8 of the MFAC paper
+/// driven by the shoulder's activation `|tau_h| / (s * capacity)` (capacity: Table 8's, by the
+/// torque's direction; a weakened muscle needs a larger share of what is left for the same
+/// torque). The exoskeleton may assist the deficit as it grows: condition 3's `(1 - s) / s`
+/// times the human's torque, with `s` from its own run of the same eq 8 on the human's torque
+/// (the interaction torque an exoskeleton measures), so here it is exact; alone, or on top of a
+/// law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FatigueCondition {
+    /// Eq 8's parameters for the shoulder flexors.
+    pub params: exo_core::fatigue::FatigueParams,
+    /// Strength lost at `V = 1`, in [0, 1).
+    pub strength_loss: f64,
+}
+
+impl FatigueCondition {
+    /// [`SHOULDER_C_F_S`], the paper's `R`, [`SHOULDER_M_TH`], [`FATIGUE_STRENGTH_LOSS`].
+    pub fn shoulder() -> Result<Self, ArmError> {
+        let params =
+            exo_core::fatigue::FatigueParams::with_default_recovery(SHOULDER_C_F_S, SHOULDER_M_TH).map_err(|_| {
+                ArmError::InvalidSetting { name: "shoulder C_F", value: SHOULDER_C_F_S, expected: "eq 8's" }
+            })?;
+        Ok(Self { params, strength_loss: FATIGUE_STRENGTH_LOSS })
+    }
+}
+
+/// One cycle's measures in the fatigue condition.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FatigueCycle {
+    /// Eq 8 over the cycle, deg.
+    pub rmse_deg: f64,
+    /// Eq 9 over the cycle, deg.
+    pub mae_deg: f64,
+    /// Largest |human torque| of the cycle's hold, N m.
+    pub hold_human_torque: f64,
+    /// Largest |exoskeleton torque| of the cycle's hold, N m.
+    pub hold_exo_torque: f64,
+    /// The fatigue index at the end of the hold.
+    pub v_end_of_hold: f64,
+    /// The human's strength there.
+    pub strength_end_of_hold: f64,
+}
+
+/// A fatigue-condition trial: the series (every `decimate`-th step) and the per-cycle measures.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FatigueTrial {
+    /// Time, desired and actual flexion, torques, as [`Trial`] (its measures over the whole run).
+    pub trial: Trial,
+    /// The fatigue index.
+    pub fatigue: Vec<f64>,
+    /// The human's strength.
+    pub strength: Vec<f64>,
+    /// Per cycle.
+    pub cycles: Vec<FatigueCycle>,
+}
+
+/// Runs `law` in the fatigue condition over `settings.trajectory`'s repetitions (raise, hold,
+/// lower, rest each), the exoskeleton also assisting the deficit if `assist`, keeping every
+/// `decimate`-th sample.
+pub fn run_fatigue_trial(
+    law: ExoLaw,
+    assist: bool,
+    settings: ArmSettings,
+    fatigue: FatigueCondition,
+    decimate: usize,
+) -> Result<FatigueTrial, ArmError> {
+    let loss = fatigue.strength_loss;
+    if !(0.0..1.0).contains(&loss) {
+        return Err(ArmError::InvalidSetting { name: "strength_loss", value: loss, expected: "in [0, 1)" });
+    }
+    let trajectory = settings.trajectory;
+    let duration = f64::from(trajectory.repetitions) * trajectory.period();
+    if duration > 36_000.0 {
+        return Err(ArmError::InvalidSetting {
+            name: "fatigue trial length",
+            value: duration,
+            expected: "at most 10 h",
+        });
+    }
+    let settings = ArmSettings { human: super::HumanSettings::default(), ..settings };
+    let mut sim = ArmSim::new(settings)?;
+    let mut pid = match law {
+        ExoLaw::Pid(g) => Some(Pid::new(g)?),
+        _ => None,
+    };
+    let mut fuzzy = match law {
+        ExoLaw::ExtendedFuzzy(g) => Some(ExtendedFuzzy::new(g)?),
+        _ => None,
+    };
+    let mut model = exo_core::fatigue::FatigueModel::new(fatigue.params);
+    let capacity = super::TABLE_8[FLEXION];
+    let steps = (duration / DT).round() as usize;
+    let decimate = decimate.max(1);
+    let mut out = FatigueTrial::default();
+    let mut cycle = FatigueCycle::default();
+    let (mut sum_sq, mut n_cycle) = (0.0, 0_usize);
+    let (mut total_sq, mut total_abs) = (0.0, 0.0);
+    let period = trajectory.period();
+    let steps_per_cycle = ((period / DT).round() as usize).max(1);
+    let mut previous_error: Option<f64> = None;
+    let mut exo = [0.0; 4];
+    let mut strength = 1.0;
+    for k in 0..steps {
+        sim.set_human_strength(FLEXION, strength)?;
+        let state = *sim.step(exo);
+        if let StepStatus::Halted(_) = state.status {
+            return Err(ArmError::InvalidSetting {
+                name: "arm simulation",
+                value: state.time,
+                expected: "a run that stays finite",
+            });
+        }
+        // Eq 8 on the shoulder's activation over the step just taken.
+        let tau_h = state.human_torque[FLEXION];
+        let full = if tau_h >= 0.0 { capacity.upper } else { capacity.lower };
+        let activation = (tau_h.abs() / (strength * full)).min(1.0);
+        let v = model.step(activation, DT).map_err(|_| ArmError::InvalidSetting {
+            name: "shoulder activation",
+            value: activation,
+            expected: "finite, in [0, 1]",
+        })?;
+        strength = 1.0 - loss * v;
+        let error = state.flexion_error();
+        let rate = previous_error.map_or(0.0, |p| (error - p) / DT);
+        previous_error = Some(error);
+        let input = ControlInput { error, error_rate: rate, angle: state.q[FLEXION] };
+        let law_torque = match (&mut pid, &mut fuzzy) {
+            (Some(p), _) => p.step(&input, DT)?,
+            (_, Some(f)) => f.step(&input, DT)?,
+            _ => 0.0,
+        };
+        let deficit = if assist { tau_h * (1.0 - strength) / strength } else { 0.0 };
+        exo[FLEXION] = super::TABLE_8[FLEXION].clamp(law_torque + deficit);
+        let deg = error.to_degrees();
+        sum_sq += deg * deg;
+        n_cycle += 1;
+        total_sq += deg * deg;
+        total_abs += deg.abs();
+        cycle.mae_deg = cycle.mae_deg.max(deg.abs());
+        out.trial.mae_deg = out.trial.mae_deg.max(deg.abs());
+        let index = (state.time / period).floor();
+        let phase = state.time - index * period;
+        let hold = (trajectory.rise_time..trajectory.rise_time + trajectory.hold_time).contains(&phase);
+        if hold {
+            cycle.hold_human_torque = cycle.hold_human_torque.max(tau_h.abs());
+            cycle.hold_exo_torque = cycle.hold_exo_torque.max(state.exo_torque[FLEXION].abs());
+            cycle.v_end_of_hold = v;
+            cycle.strength_end_of_hold = strength;
+        }
+        if k % decimate == 0 {
+            out.trial.time.push(state.time);
+            out.trial.desired_deg.push(state.q_desired[FLEXION].to_degrees());
+            out.trial.flexion_deg.push(state.q[FLEXION].to_degrees());
+            out.trial.human_torque.push(tau_h);
+            out.trial.exo_torque.push(state.exo_torque[FLEXION]);
+            out.fatigue.push(v);
+            out.strength.push(strength);
+        }
+        // The cycle ends with its step at the period's end.
+        if k + 1 == steps || (k + 1) % steps_per_cycle == 0 {
+            cycle.rmse_deg = (sum_sq / n_cycle.max(1) as f64).sqrt();
+            out.cycles.push(cycle);
+            cycle = FatigueCycle::default();
+            (sum_sq, n_cycle) = (0.0, 0);
+        }
+    }
+    let n = steps.max(1) as f64;
+    out.trial.rmse_deg = (total_sq / n).sqrt();
+    out.trial.mean_abs_error_deg = total_abs / n;
+    out.trial.hold_human_torque = out.cycles.iter().map(|c| c.hold_human_torque).fold(0.0, f64::max);
+    out.trial.hold_exo_torque = out.cycles.iter().map(|c| c.hold_exo_torque).fold(0.0, f64::max);
+    Ok(out)
 }

@@ -212,6 +212,19 @@ impl HumanController {
         &self.settings
     }
 
+    /// Sets the strength of `joint` (a fraction of full in [0, 1]), as fatigue changes it
+    /// between steps; anything else is refused and the strength kept.
+    pub fn set_strength(&mut self, joint: usize, strength: f64) -> Result<(), ArmError> {
+        let Some(name) = STRENGTH_NAMES.get(joint) else {
+            return Err(ArmError::InvalidSetting { name: "human joint", value: joint as f64, expected: "0..4" });
+        };
+        if !(0.0..=1.0).contains(&strength) {
+            return Err(ArmError::InvalidSetting { name, value: strength, expected: "in [0, 1]" });
+        }
+        self.settings.strength[joint] = strength;
+        Ok(())
+    }
+
     /// Forgets the previous error (the next rate is 0).
     pub fn reset(&mut self) {
         self.previous_error = None;

@@ -8,6 +8,7 @@
 //! | desired shoulder flexion | Fig. 11 | [`trajectory`] |
 //! | the exoskeleton's PID and extended fuzzy controllers | Sec. 2.4-2.6, Figs. 8-10, Tables 6-7 | [`control`] |
 //! | one trial: a condition, a law, RMSE, MAE, MAT | Sec. 3, eqs 8-10, Tables 9, 12-13 | [`experiment`] |
+//! | a fatiguing human over repeated cycles | Sec. 4's future work, eq 8 of the MFAC paper | [`experiment::run_fatigue_trial`] |
 //! | plant and integrator | M(q) a + b(q, v) = tau_h + tau_exo - B v | [`ArmSim`] |
 //!
 //! One [`ArmSim::step`] advances [`DT`] = 1 ms (1 kHz):
@@ -284,6 +285,16 @@ impl ArmSim {
     /// The state after the last step.
     pub fn state(&self) -> &ArmState {
         &self.state
+    }
+
+    /// The human's strength of `joint` from the next step on ([`HumanController::set_strength`]).
+    pub fn set_human_strength(&mut self, joint: usize, strength: f64) -> Result<(), ArmError> {
+        self.human.set_strength(joint, strength)
+    }
+
+    /// The human's law.
+    pub fn human(&self) -> &HumanController {
+        &self.human
     }
 
     /// Advances [`DT`] with the exoskeleton's joint torques `exo_torque` (N m, held over the
