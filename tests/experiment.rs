@@ -327,7 +327,7 @@ fn table1_names_a_trainer_that_fails_is_missing_or_writes_a_bad_report() {
 fn upper_limb_writes_tables_12_13_figures_and_a_report_of_its_own_data() {
     let out = tempfile::tempdir().expect("temp dir");
     let o = out.path().to_str().expect("utf-8");
-    let run = exo(&["experiment", "upper-limb", "--out", o]);
+    let run = exo(&["experiment", "upper-limb", "--out", o, "--fatigue-cycles", "2"]);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     assert!(String::from_utf8_lossy(&run.stderr).contains("upper-limb PID condition 2: running"), "progress on stderr");
     let dir = out.path().join("upper-limb");
@@ -386,4 +386,17 @@ fn upper_limb_writes_tables_12_13_figures_and_a_report_of_its_own_data() {
     assert_eq!(cell(&report, "1", 2), "0.7829", "Table 12, reconstructed");
     assert_eq!(cell(&report, "PID: condition 2 tracks worst (RMSE and MAE)", 3), "yes");
     assert!(report.contains("## Why the simulation differs from the paper"), "every gap over 25 % explained");
+    // Condition 4: per cycle, the unassisted human tires and tracks worse; assisting the deficit
+    // keeps the tracking and lowers the fatigue.
+    let cycles = std::fs::read_to_string(dir.join("fatigue-cycles.csv")).expect("fatigue-cycles.csv");
+    let rows: Vec<Vec<String>> = cycles.lines().skip(1).map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    assert_eq!(rows.len(), 8, "4 variants x 2 cycles");
+    let at = |variant: &str, cycle: &str, column: usize| -> f64 {
+        rows.iter().find(|r| r[0] == variant && r[1] == cycle).expect("row")[column].parse().expect("number")
+    };
+    assert!(at("alone", "2", 6) > at("alone", "1", 6) && at("alone", "2", 2) > at("alone", "1", 2));
+    assert!(at("deficit", "2", 6) < at("alone", "2", 6) && at("deficit", "2", 2) < at("alone", "2", 2));
+    assert!(at("deficit", "2", 5) > at("deficit", "1", 5), "the exoskeleton's share grows");
+    assert!(dir.join("fig-fatigue.png").is_file() && dir.join("fatigue-pid.csv").is_file());
+    assert!(report.contains("## Beyond the paper: a fatiguing human (condition 4)"));
 }

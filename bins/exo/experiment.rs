@@ -60,6 +60,9 @@ pub struct ExperimentArgs {
     /// exo-train on PATH; `all` skips table1 without one].
     #[arg(long)]
     exo_train: Option<PathBuf>,
+    /// `upper-limb`: cycles of condition 4, the fatiguing human (0: not run).
+    #[arg(long, default_value_t = 8)]
+    fatigue_cycles: u32,
     /// Worker threads [default: one per core].
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -161,6 +164,7 @@ pub fn run(args: &ExperimentArgs) -> Result<(), String> {
 fn upper_limb(args: &ExperimentArgs) -> Result<String, String> {
     let mut options = exo_experiment::UpperLimbOptions::new(&args.out);
     options.threads = args.threads;
+    options.fatigue_cycles = args.fatigue_cycles;
     let outcome = exo_experiment::run_upper_limb(&options).map_err(|e| e.to_string())?;
     println!(
         "upper-limb: {} trials, {} files under {}",

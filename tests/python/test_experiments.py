@@ -90,6 +90,11 @@ def test_upper_limb_returns_tables_12_13_as_frames_equal_to_its_files(tmp_path):
     pid = r.summary.set_index(["law", "condition"]).loc["pid"]
     assert pid.rmse_deg[2] > max(pid.rmse_deg[1], pid.rmse_deg[3]), "condition 2 tracks worst"
     assert "Table 12" in r.report and any(f.suffix == ".png" for f in r.files)
+    # Condition 4: eight cycles of four variants; unassisted, the human ends more tired.
+    assert len(r.cycles) == 32 and set(r.cycles.variant) == {"alone", "deficit", "pid", "fuzzy"}
+    last = r.cycles[r.cycles.cycle == 8].set_index("variant")
+    assert last.v_end_of_hold["alone"] > last.v_end_of_hold["deficit"] > last.v_end_of_hold["pid"]
+    assert r.series[("fatigue", "alone")].fatigue.iloc[-1] > 0
 
 
 def test_without_out_the_frames_outlive_the_temporary_folder():

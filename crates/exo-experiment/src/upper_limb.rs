@@ -13,13 +13,19 @@
 //! the paper's values and statements beside the simulation's, with the reason of every gap over
 //! 25 %. The arm is deterministic and a trial takes well under a second, so a re-run recomputes
 //! everything.
+//!
+//! Beyond the paper (its stated future work), condition 4: a human whose shoulder strength falls
+//! with eq 8's fatigue over repeated raise-hold-lower-rest cycles ([`exo_sim::arm::experiment::
+//! run_fatigue_trial`]), alone, with the exoskeleton assisting only the growing deficit, and with
+//! each law plus the deficit: `fatigue-<variant>.csv` (10 Hz, with V and the strength),
+//! `fatigue-cycles.csv` (per cycle) and `fig-fatigue` (SVG and PNG), and a section of the report.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use exo_sim::arm::control::{ExtendedFuzzyGains, PidGains};
-use exo_sim::arm::experiment::{ExoLaw, Trial, run_trial};
-use exo_sim::arm::{ArmSettings, Condition, FIG_11_DURATION};
+use exo_sim::arm::experiment::{ExoLaw, FatigueCondition, FatigueTrial, Trial, run_fatigue_trial, run_trial};
+use exo_sim::arm::{ArmSettings, Condition, FIG_11_DURATION, FlexionTrajectory};
 use serde::Serialize;
 
 use crate::ExperimentError;
@@ -48,12 +54,14 @@ pub struct UpperLimbOptions {
     pub duration_s: f64,
     /// Worker threads (0: one per core).
     pub threads: usize,
+    /// Cycles of condition 4, the fatiguing human (0: not run).
+    pub fatigue_cycles: u32,
 }
 
 impl UpperLimbOptions {
     /// The paper's experiment into `out`.
     pub fn new(out: &Path) -> Self {
-        Self { out: out.to_owned(), duration_s: FIG_11_DURATION, threads: 0 }
+        Self { out: out.to_owned(), duration_s: FIG_11_DURATION, threads: 0, fatigue_cycles: 8 }
     }
 }
 
@@ -233,7 +241,12 @@ pub fn run_upper_limb(options: &UpperLimbOptions) -> Result<UpperLimbOutcome, Ex
         files.extend(save(&trial_figure(law, figure, &series), &dir.join(stem))?);
     }
     files.extend(save(&tables_figure(&rows), &dir.join("tables"))?);
-    let report = report(&rows, d);
+    let mut report = report(&rows, d);
+    if options.fatigue_cycles > 0 {
+        let (written, section) = fatigue(options, &dir)?;
+        files.extend(written);
+        report.push_str(&section);
+    }
     let path = dir.join("report.md");
     write_atomic(&path, report.as_bytes())?;
     files.push(path);
@@ -566,5 +579,184 @@ fn report(rows: &[UpperLimbRow], duration: f64) -> String {
             let _ = writeln!(md, "- {g}\n");
         }
     }
+    md
+}
+
+/// Condition 4's variants: (file id, label, law, assist the deficit).
+const FATIGUE_VARIANTS: [(&str, &str, UpperLimbLaw, bool); 4] = [
+    ("alone", "human alone", UpperLimbLaw::None, false),
+    ("deficit", "deficit only", UpperLimbLaw::None, true),
+    ("pid", "PID + deficit", UpperLimbLaw::Pid, true),
+    ("fuzzy", "extended fuzzy + deficit", UpperLimbLaw::Fuzzy, true),
+];
+
+/// Runs condition 4; its files and its report section.
+fn fatigue(options: &UpperLimbOptions, dir: &Path) -> Result<(Vec<PathBuf>, String), ExperimentError> {
+    if options.fatigue_cycles > 1000 {
+        return Err(ExperimentError::Invalid {
+            setting: "the fatigue cycles".into(),
+            value: options.fatigue_cycles.to_string(),
+            allowed: "at most 1000",
+        });
+    }
+    let fail = |what: &str, e: exo_sim::arm::ArmError| ExperimentError::Run {
+        trial: format!("upper-limb fatigue {what}"),
+        reason: e.to_string(),
+    };
+    let condition = FatigueCondition::shoulder().map_err(|e| fail("model", e))?;
+    let trajectory = FlexionTrajectory { repetitions: options.fatigue_cycles, ..FlexionTrajectory::default() };
+    let settings = ArmSettings { trajectory, ..ArmSettings::default() };
+    let results = parallel_map(&FATIGUE_VARIANTS, workers(options.threads), |&(id, label, law, assist)| {
+        eprintln!("upper-limb fatigue, {label}: running {} cycles", options.fatigue_cycles);
+        run_fatigue_trial(law.law(), assist, settings, condition, 100).map_err(|e| fail(id, e))
+    });
+    let mut files = Vec::new();
+    let mut runs: Vec<(&str, &str, FatigueTrial)> = Vec::new();
+    let mut cycles =
+        String::from("variant,cycle,rmse_deg,mae_deg,mat_human_nm,mat_exo_nm,v_end_of_hold,strength_end_of_hold\n");
+    for (&(id, label, _, _), result) in FATIGUE_VARIANTS.iter().zip(results) {
+        let run = result?;
+        let mut csv =
+            String::from("t_s,desired_deg,flexion_deg,error_deg,human_torque_nm,exo_torque_nm,fatigue,strength\n");
+        let t = &run.trial;
+        for k in 0..t.time.len() {
+            let _ = writeln!(
+                csv,
+                "{:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+                t.time[k],
+                t.desired_deg[k],
+                t.flexion_deg[k],
+                t.desired_deg[k] - t.flexion_deg[k],
+                t.human_torque[k],
+                t.exo_torque[k],
+                run.fatigue[k],
+                run.strength[k]
+            );
+        }
+        let path = dir.join(format!("fatigue-{id}.csv"));
+        write_atomic(&path, csv.as_bytes())?;
+        files.push(path);
+        for (k, c) in run.cycles.iter().enumerate() {
+            let _ = writeln!(
+                cycles,
+                "{id},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+                k + 1,
+                c.rmse_deg,
+                c.mae_deg,
+                c.hold_human_torque,
+                c.hold_exo_torque,
+                c.v_end_of_hold,
+                c.strength_end_of_hold
+            );
+        }
+        runs.push((id, label, run));
+    }
+    let path = dir.join("fatigue-cycles.csv");
+    write_atomic(&path, cycles.as_bytes())?;
+    files.push(path);
+    files.extend(save(&fatigue_figure(&runs), &dir.join("fig-fatigue"))?);
+    Ok((files, fatigue_report(&runs, &condition, &trajectory)))
+}
+
+fn fatigue_figure(runs: &[(&str, &str, FatigueTrial)]) -> Figure {
+    let panel = |title: &str, y: &str, pick: &dyn Fn(&FatigueTrial) -> Vec<f64>| Panel {
+        title: title.into(),
+        x_label: "time [s]".into(),
+        y_label: y.into(),
+        lines: runs
+            .iter()
+            .enumerate()
+            .map(|(i, (_, label, run))| Line {
+                label: (*label).into(),
+                x: run.trial.time.clone(),
+                y: pick(run),
+                color: i,
+                dashed: false,
+            })
+            .collect(),
+        legend_up: true,
+        ..Panel::default()
+    };
+    let categories: Vec<String> =
+        runs.first().map_or_else(Vec::new, |(_, _, r)| (1..=r.cycles.len()).map(|k| k.to_string()).collect());
+    let rmse = Panel {
+        title: "tracking per cycle, eq 8".into(),
+        x_label: "cycle".into(),
+        y_label: "RMSE [deg]".into(),
+        bars: Some(Bars {
+            categories,
+            series: runs
+                .iter()
+                .enumerate()
+                .map(|(i, (_, label, r))| ((*label).to_owned(), i, r.cycles.iter().map(|c| c.rmse_deg).collect()))
+                .collect(),
+        }),
+        legend_up: true,
+        ..Panel::default()
+    };
+    Figure {
+        title: "Condition 4 (beyond the paper): a human tiring over repeated raise-and-hold cycles".into(),
+        columns: 2,
+        panels: vec![
+            panel("fatigue index V (eq 8)", "V", &|r| r.fatigue.clone()),
+            panel("the human's shoulder strength", "fraction of full", &|r| r.strength.clone()),
+            panel("the human's shoulder torque", "torque [N m]", &|r| r.trial.human_torque.clone()),
+            panel("the exoskeleton's torque", "torque [N m]", &|r| r.trial.exo_torque.clone()),
+            panel("error, desired - actual", "error [deg]", &|r| {
+                r.trial.desired_deg.iter().zip(&r.trial.flexion_deg).map(|(d, a)| d - a).collect()
+            }),
+            rmse,
+        ],
+        panel_size: (700, 340),
+    }
+}
+
+fn fatigue_report(runs: &[(&str, &str, FatigueTrial)], condition: &FatigueCondition, t: &FlexionTrajectory) -> String {
+    let mut md = String::new();
+    let p = &condition.params;
+    let _ = writeln!(md, "## Beyond the paper: a fatiguing human (condition 4)\n");
+    let _ = writeln!(
+        md,
+        "The paper's future work: the human's shoulder strength falls with fatigue, s = 1 - {:.1} V, V from eq 8 of the \
+         MFAC paper (C_F = {:.1} s, R = {}, M_th = {}) on the shoulder's activation |tau_h| / (s * Table 8's capacity); \
+         {} cycles of a {:.0} s raise to 90 deg, a {:.0} s hold, a {:.0} s lowering and a {:.0} s rest. 'Deficit' is the \
+         exoskeleton giving condition 3's (1 - s) / s of the human's torque as s falls. Data: `fatigue-cycles.csv`, \
+         `fatigue-*.csv`, `fig-fatigue.png`.\n",
+        condition.strength_loss,
+        p.c_f(),
+        p.r(),
+        p.m_th(),
+        t.repetitions,
+        t.rise_time,
+        t.hold_time,
+        t.rise_time,
+        t.rest_time
+    );
+    let _ = writeln!(
+        md,
+        "| variant | RMSE cycle 1 | RMSE last | MAT human cycle 1 | MAT human last | MAT exoskeleton last | V end of last hold | strength |\n|---|---|---|---|---|---|---|---|"
+    );
+    for (_, label, run) in runs {
+        let (Some(first), Some(last)) = (run.cycles.first(), run.cycles.last()) else { continue };
+        let _ = writeln!(
+            md,
+            "| {label} | {:.4} deg | {:.4} deg | {:.2} N m | {:.2} N m | {:.2} N m | {:.3} | {:.3} |",
+            first.rmse_deg,
+            last.rmse_deg,
+            first.hold_human_torque,
+            last.hold_human_torque,
+            last.hold_exo_torque,
+            last.v_end_of_hold,
+            last.strength_end_of_hold
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nAlone, the human tires over the first cycles until the rests' recovery balances the holds (eq 8's periodic \
+         steady state), loses strength and tracks worse each cycle. Assisting the deficit keeps the tracking the same every \
+         cycle and lowers the human's torque and fatigue, the exoskeleton's share growing with V. With either law the \
+         exoskeleton already carries most of the arm's weight (as in conditions 1-3), so the human's activation stays \
+         below M_th and it does not tire at all.\n"
+    );
     md
 }

@@ -18,8 +18,10 @@ models it leaves under ``OUT/table1/models`` serve S2 and S3 in the others), the
 Sec. IV (the periodic ones also have ``cycles``: per-cycle mean power, peak tension, V) and
 ``upper-limb`` (the exoskeleton's PID and extended fuzzy laws at Table 9's three conditions and
 the human alone, on the simulated arm; ``summary`` has one row per (law, condition) with RMSE,
-MAE and MAT, eqs 8-10, and ``series[("pid", 3)]`` is a trial's 100 Hz series; ``subjects`` and
-the MFAC settings do not apply to it). Runs are deterministic for a seed, and a re-run into the same ``out`` reuses
+MAE and MAT, eqs 8-10, and ``series[("pid", 3)]`` is a trial's 100 Hz series; beyond the
+paper, condition 4, a human tiring over eight raise-and-hold cycles: ``cycles`` per cycle and
+``series[("fatigue", "alone" | "deficit" | "pid" | "fuzzy")]`` at 10 Hz with V and the
+strength; ``subjects`` and the MFAC settings do not apply to it). Runs are deterministic for a seed, and a re-run into the same ``out`` reuses
 every trial whose inputs are unchanged. The GIL is released while the trials run. A refused
 setting raises ValueError naming it.
 """
@@ -88,7 +90,13 @@ def _read(name: str, folder: Path, files: List[Path], report: str) -> Experiment
             (row.law, int(row.condition)): pd.read_csv(folder / row.series).set_index("t_s")
             for row in summary.itertuples()
         }
-        return ExperimentResult(name, folder, summary, pd.DataFrame(), trials, report, [Path(f) for f in files])
+        for variant in ("alone", "deficit", "pid", "fuzzy"):
+            path = folder / f"fatigue-{variant}.csv"
+            if path.is_file():
+                trials[("fatigue", variant)] = pd.read_csv(path).set_index("t_s")
+        cycles_path = folder / "fatigue-cycles.csv"
+        cycles = pd.read_csv(cycles_path) if cycles_path.is_file() else pd.DataFrame()
+        return ExperimentResult(name, folder, summary, cycles, trials, report, [Path(f) for f in files])
     summary = pd.read_csv(folder / "summary.csv")
     cycles_path = folder / "cycles.csv"
     cycles = pd.read_csv(cycles_path) if cycles_path.is_file() else pd.DataFrame()
