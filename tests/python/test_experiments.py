@@ -93,7 +93,7 @@ def test_upper_limb_returns_tables_12_13_as_frames_equal_to_its_files(tmp_path):
     # Condition 4: eight cycles of four variants; unassisted, the human ends more tired.
     assert len(r.cycles) == 32 and set(r.cycles.variant) == {"alone", "deficit", "pid", "fuzzy"}
     last = r.cycles[r.cycles.cycle == 8].set_index("variant")
-    assert last.v_end_of_hold["alone"] > last.v_end_of_hold["deficit"] > last.v_end_of_hold["pid"]
+    assert last.v_end_of_hold["alone"] > max(last.v_end_of_hold[["deficit", "pid", "fuzzy"]])
     assert r.series[("fatigue", "alone")].fatigue.iloc[-1] > 0
 
 

@@ -117,18 +117,25 @@ pub mod upper_limb {
             `ExtendedFuzzyGains::FLEXION`, chosen once, not tuned to these tables). The orderings (rows below) are what \
             the model can reproduce; the magnitudes are set by those unknowns.";
         /// Condition 3 against condition 1.
-        pub const CONDITION_3: &str = "condition 3 against 1: here the assistive torque gives back exactly the share \
-            the weakened human lost ((1 - s) / s of its torque, s = 0.7), so condition 3 is condition 1 again and ties \
-            with it instead of beating it. The paper's condition 3 tracks 20 % (PID) and 13 % (fuzzy) better than its \
-            condition 1, which needs more than the lost share; the text does not say how its assistive torque was formed.";
+        pub const CONDITION_3: &str = "condition 3 against 1: here the assistive block gives 30 % of the command \
+            the human's 70 % no longer carries, so the joint gets the whole command and condition 3 is condition 1 again: \
+            it ties with condition 1 instead of beating it. The paper's condition 3 tracks 20 % (PID) and 13 % (fuzzy) \
+            better than its condition 1, which needs more than the lost share (its 77 / 23 split of the hold, next note, \
+            says as much); the text does not say how its assistive torque was formed.";
         /// Holding torques.
-        pub const HOLD_TORQUE: &str = "holding torque: in this model each law drives the exoskeleton at every \
-            condition (Table 12 lists both laws at each), and its integral (PID) or de-weight part (fuzzy) carries most of \
-            the arm's weight, so the human holds what remains and the exoskeleton's share is far above the paper's. The \
-            paper's own numbers say its exoskeleton gave nothing in conditions 1 and 2: there the human's 15.4 N m is the \
-            whole static load, as condition 3's 11.9 + 3.55 = 15.45 N m shows. Its two laws still differ in conditions \
-            1-2 (Table 12), which can only be if the law also shaped the human's own torque; the text does not describe \
-            that coupling, so it is not modelled. The simulated arm and exoskeleton need the 'human alone' row's torque \
-            to hold at 90 deg; the paper's humanoid (its Table 1) is not in the text.";
+        pub const HOLD_TORQUE: &str = "holding torque: exo follows Sec. 2.5's signal flow (the law's command added to \
+            the human's and sent to the human, the sum scaled by the strength; the exoskeleton's own torque is the \
+            assistive block, Table 9's share of that command), so at the still hold the shoulder gives the whole static \
+            load in conditions 1-2 and 70 % of it in condition 3, the exoskeleton 30 %. The simulated load, the 'human \
+            alone' row, is 19 % below the paper's 15.4 N m: its humanoid's segments (Table 1) are not in the text, exo's \
+            are de Leva's for 1.75 m and 75 kg with the aluminium links of `exo_sim::arm::ExoLinks`. The paper's \
+            condition 3 splits its 15.45 N m 77 / 23 rather than Table 9's 70 / 30 (which would give 10.8 N m and \
+            4.6 N m); with both, condition 3's human torque is 26 % below the paper's.";
+        /// The exoskeleton's torque, fuzzy against PID.
+        pub const EXO_TORQUE_RATIO: &str = "the exoskeleton's torque, fuzzy against PID: at a still hold both laws' \
+            commands add up to the same static load, so the assistive block's share of it is the same; the MAT also \
+            takes the stop's transient at 10 s, where here the laws differ by less than 1 %. A 29 % higher torque \
+            under the fuzzy law needs its command above the load for part of the hold, which the paper's Table 13 \
+            would show; its values are not in the text.";
     }
 }

@@ -430,8 +430,10 @@ fn report(rows: &[UpperLimbRow], duration: f64) -> String {
         md,
         "The simulated arm of `exo_sim::arm` (de Leva segments of a 1.75 m, 75 kg subject, aluminium exoskeleton links, \
          the human as the fuzzy PD of Sec. 2.5 scaled by Table 9's strength), the Fig. 11 shoulder flexion from 0 to 90 deg \
-         in 10 s (minimum jerk), held to {duration:.0} s. Each law drives the exoskeleton's flexion joint at every condition; \
-         condition 3 adds the share of the human's torque that the weakened human lost. Written by `exo experiment \
+         in 10 s (minimum jerk), held to {duration:.0} s. Sec. 2.5's signal flow: each law's command is added to the human's \
+         and sent to the human, the sum scaled by the strength; the exoskeleton's own torque is the assistive block, \
+         Table 9's share of that command (30 % in condition 3). 'Human' below is the shoulder's torque (the law's \
+         command in it), 'exoskeleton' the assistive block's, as the paper's Table 13 has them. Written by `exo experiment \
          upper-limb`; every number below is computed from `summary.json` in this folder. MAE is eq 9, the paper's \
          *maximum* absolute error; MAT is eq 10, the largest |torque| of the static hold (from 10 s).\n"
     );
@@ -552,8 +554,8 @@ fn report(rows: &[UpperLimbRow], duration: f64) -> String {
             v * 100.0,
             yes(d.is_some_and(|d| d.abs() <= EXPLAIN_ABOVE))
         );
-        if d.is_some_and(|d| d.abs() > EXPLAIN_ABOVE) && !gaps.contains(&paper::notes::HOLD_TORQUE) {
-            gaps.push(paper::notes::HOLD_TORQUE);
+        if d.is_some_and(|d| d.abs() > EXPLAIN_ABOVE) {
+            gaps.push(paper::notes::EXO_TORQUE_RATIO);
         }
     }
     for (what, law, c, paper_value, exo) in [
@@ -754,9 +756,10 @@ fn fatigue_report(runs: &[(&str, &str, FatigueTrial)], condition: &FatigueCondit
         md,
         "\nAlone, the human tires over the first cycles until the rests' recovery balances the holds (eq 8's periodic \
          steady state), loses strength and tracks worse each cycle. Assisting the deficit keeps the tracking the same every \
-         cycle and lowers the human's torque and fatigue, the exoskeleton's share growing with V. With either law the \
-         exoskeleton already carries most of the arm's weight (as in conditions 1-3), so the human's activation stays \
-         below M_th and it does not tire at all.\n"
+         cycle and lowers the human's torque, the exoskeleton's share growing with V; the human still tires (its \
+         activation stays the fresh one's, where alone it rises as the strength falls), only slower. With a law the \
+         command at the hold is the same static load, so the fatigue is the deficit-only one; the laws differ in \
+         tracking, as in conditions 1-3.\n"
     );
     md
 }

@@ -45,8 +45,12 @@ fn condition_2_tracks_worst_and_the_assistance_restores_full_strength_with_eithe
         assert!(c2.rmse_deg > c1.rmse_deg && c2.rmse_deg > c3.rmse_deg, "{}: {c1:?} {c2:?} {c3:?}", law.name());
         assert!(c2.mae_deg > c1.mae_deg && c2.mae_deg > c3.mae_deg, "{}", law.name());
         assert!((c3.rmse_deg - c1.rmse_deg).abs() <= 0.01 * c1.rmse_deg, "{}", law.name());
-        // The exoskeleton takes part of the hold in condition 3.
+        // Sec. 2.5's flow: the exoskeleton's own torque is the assistive block, none in
+        // conditions 1-2 and Table 9's 30 % of the hold in condition 3.
         assert!(c3.hold_human_torque < c2.hold_human_torque, "{}", law.name());
+        assert!(c1.exo_torque.iter().chain(&c2.exo_torque).all(|t| *t == 0.0), "{}", law.name());
+        let share = c3.hold_exo_torque / (c3.hold_exo_torque + c3.hold_human_torque);
+        assert!((share - 0.3).abs() < 0.01, "{}: the exoskeleton's share of the hold {share}", law.name());
         assert!(c2.rmse_deg < alone.rmse_deg, "{}: the exoskeleton's law helps even unassisted", law.name());
     }
 }
@@ -64,7 +68,7 @@ fn a_trial_is_deterministic_and_bad_durations_are_refused() {
 }
 
 #[test]
-fn in_the_fatigue_condition_the_assisted_human_tires_less_and_the_exoskeleton_takes_the_growing_deficit() {
+fn in_the_fatigue_condition_the_assisted_human_tires_slower_and_the_exoskeleton_takes_the_growing_deficit() {
     use exo_sim::arm::FlexionTrajectory;
     use exo_sim::arm::experiment::{FatigueCondition, run_fatigue_trial};
     let trajectory = FlexionTrajectory { repetitions: 4, ..FlexionTrajectory::default() };
@@ -91,12 +95,18 @@ fn in_the_fatigue_condition_the_assisted_human_tires_less_and_the_exoskeleton_ta
         assert!((w[1].rmse_deg - w[0].rmse_deg).abs() < 1e-3 * w[0].rmse_deg);
     }
     assert!((0.9..1.0).contains(&alone.cycles[3].strength_end_of_hold), "{:?}", alone.cycles[3]);
-    // The laws carry most of the arm's weight themselves (conditions 1-3): the human's shoulder
-    // stays below eq 8's threshold, so it does not tire at all.
+    // With a law too: its command goes through the tiring shoulder (Sec. 2.5), the assistive
+    // block takes the growing deficit, and the tracking is the law's every cycle.
     for law in [ExoLaw::Pid(PidGains::FLEXION), ExoLaw::ExtendedFuzzy(ExtendedFuzzyGains::FLEXION)] {
         let t = run(law, true);
-        assert!(t.fatigue.iter().all(|v| *v < 1e-9), "{}", law.name());
-        assert!(t.cycles.iter().all(|c| c.hold_human_torque < 0.08 * 115.0), "{}", law.name());
+        eprintln!("{}: first {:?}\n   last {:?}", law.name(), t.cycles[0], t.cycles[3]);
+        for (w, a) in t.cycles.windows(2).zip(alone.cycles.iter().skip(1)) {
+            assert!(w[1].hold_exo_torque > w[0].hold_exo_torque, "{}", law.name());
+            assert!(w[1].v_end_of_hold > w[0].v_end_of_hold && w[1].v_end_of_hold < a.v_end_of_hold, "{}", law.name());
+            // (PID's first cycle starts its integral from zero.)
+            assert!((w[1].rmse_deg - w[0].rmse_deg).abs() < 0.1 * w[0].rmse_deg, "{}", law.name());
+            assert!(w[1].rmse_deg < a.rmse_deg, "{}", law.name());
+        }
     }
     let bad = FatigueCondition { strength_loss: 1.0, ..fatigue };
     assert!(run_fatigue_trial(ExoLaw::None, true, settings, bad, 1).unwrap_err().to_string().contains("strength_loss"));

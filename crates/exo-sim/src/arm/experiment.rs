@@ -7,16 +7,20 @@
 //!   "Maximum Absolute Error"; the equation is mislabelled MAT). The mean absolute error is kept
 //!   beside it ([`Trial::mean_abs_error_deg`]), not a measure of the paper;
 //! - MAT, eq 10 as the text uses it ("the torque required to maintain the shoulder joint at the
-//!   static position"): the largest |torque| of the human's shoulder and of the exoskeleton
-//!   during the static hold (the trajectory's last, still part).
+//!   static position"): the largest |torque| of the shoulder and of the exoskeleton's assistive
+//!   block during the static hold (the trajectory's last, still part).
 //!
-//! The exoskeleton's law sees the flexion error, its rate (a backward difference, as the
-//! human's) and the flexion angle, and runs in every condition, as in the paper's Table 12
-//! (each controller at each condition): its motion and de-weight parts move and carry the
-//! exoskeleton beside the arm. Condition 3 adds Table 9's assistive torque, the share of the
-//! human's command that the weakened human no longer gives: `(1 - s) / s` times the human's
-//! torque, `s` the human's strength (0.7: the remaining 30 %). [`ExoLaw::None`] is the arm with
-//! no exoskeleton torque at all.
+//! The signal flow is Sec. 2.5's (Figs. 7 and 9): the exoskeleton's law sees the flexion error,
+//! its rate (a backward difference, as the human's) and the flexion angle, each output saturated
+//! to the human's capacity (Table 8); its command "is added to the control signal generated from
+//! human, and is sent to human", and "the force drop is assumed to be human strength": the
+//! shoulder gives `s (u_h + u_x)`, `u_h` the human's fuzzy PD command, `u_x` the law's, `s` the
+//! strength. "The assistive torque block" is the exoskeleton's own torque, `a_2 (u_h + u_x)`,
+//! `a_2` the share Table 9 gives it (30 % in condition 3, none in 1 and 2). So the law runs in
+//! every condition (Table 12 has each law at each), and the torques reported, as the paper's
+//! Table 13 has them, are the shoulder's `s (u_h + u_x)` ("human") and the assistive block's
+//! ("exoskeleton"). [`ExoLaw::None`] is the human alone (`u_x = 0`). The assistive block uses the
+//! human's command of the step before (1 ms earlier), the one the simulation has applied.
 //!
 //! Beyond the paper (its stated future work), [`run_fatigue_trial`] runs a fourth condition: a
 //! human whose strength falls with fatigue (eq 8 of the MFAC paper on the shoulder's
@@ -57,9 +61,10 @@ pub struct Trial {
     pub desired_deg: Vec<f64>,
     /// Flexion, deg.
     pub flexion_deg: Vec<f64>,
-    /// Human shoulder flexion torque, N m.
+    /// The shoulder's flexion torque `s (u_h + u_x)` (the paper's "human" torque, the law's
+    /// command in it), N m.
     pub human_torque: Vec<f64>,
-    /// Exoskeleton torque, N m.
+    /// The exoskeleton's assistive block `a_2 (u_h + u_x)`, N m.
     pub exo_torque: Vec<f64>,
     /// Eq 8 over the trial, deg.
     pub rmse_deg: f64,
@@ -67,10 +72,78 @@ pub struct Trial {
     pub mae_deg: f64,
     /// The mean |theta - theta_d| over the trial, deg (not one of the paper's measures).
     pub mean_abs_error_deg: f64,
-    /// Largest |human shoulder torque| during the static hold, N m.
+    /// Largest |shoulder torque| during the static hold, N m.
     pub hold_human_torque: f64,
-    /// Largest |exoskeleton torque| during the static hold, N m.
+    /// Largest |assistive torque| during the static hold, N m.
     pub hold_exo_torque: f64,
+}
+
+/// The exoskeleton's side of one trial: its law and Sec. 2.5's signal flow around it.
+struct Drive {
+    pid: Option<Pid>,
+    fuzzy: Option<ExtendedFuzzy>,
+    previous_error: Option<f64>,
+}
+
+/// One step's torques besides the human's own, N m: the law's command through the strength
+/// (the paper counts it as the shoulder's) and the assistive block (the exoskeleton's).
+#[derive(Clone, Copy, Default)]
+struct DriveTorques {
+    through_shoulder: f64,
+    assistive: f64,
+}
+
+impl DriveTorques {
+    /// What the simulation adds to the human's torque.
+    fn applied(self) -> f64 {
+        self.through_shoulder + self.assistive
+    }
+}
+
+impl Drive {
+    fn new(law: ExoLaw) -> Result<Self, ArmError> {
+        let pid = match law {
+            ExoLaw::Pid(g) => Some(Pid::new(g)?),
+            _ => None,
+        };
+        let fuzzy = match law {
+            ExoLaw::ExtendedFuzzy(g) => Some(ExtendedFuzzy::new(g)?),
+            _ => None,
+        };
+        Ok(Self { pid, fuzzy, previous_error: None })
+    }
+
+    /// The torques for the next step after `state`, with the strength `s` (> 0) the human's torque
+    /// in `state` was given with, and the assistive share `a_2`.
+    fn step(&mut self, state: &super::ArmState, s: f64, a_2: f64) -> Result<DriveTorques, ArmError> {
+        let error = state.flexion_error();
+        let rate = self.previous_error.map_or(0.0, |p| (error - p) / DT);
+        self.previous_error = Some(error);
+        let input = ControlInput { error, error_rate: rate, angle: state.q[FLEXION] };
+        let u_x = match (&mut self.pid, &mut self.fuzzy) {
+            (Some(p), _) => p.step(&input, DT)?,
+            (_, Some(f)) => f.step(&input, DT)?,
+            _ => 0.0,
+        };
+        let u_h = state.human_torque[FLEXION] / s;
+        let assistive = super::TABLE_8[FLEXION].clamp(a_2 * (u_h + u_x));
+        Ok(DriveTorques { through_shoulder: s * u_x, assistive })
+    }
+}
+
+fn halted(state: &super::ArmState) -> Result<(), ArmError> {
+    match state.status {
+        StepStatus::Halted(cause) => Err(ArmError::InvalidSetting {
+            name: "arm simulation",
+            value: state.time,
+            expected: if matches!(cause, super::HaltCause::Human) {
+                "a human law that runs"
+            } else {
+                "dynamics that stay finite"
+            },
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// Runs `law` on `condition` for `duration` s (at most the trajectory's), keeping every
@@ -87,68 +160,36 @@ pub fn run_trial(
         return Err(ArmError::InvalidSetting { name: "duration", value: duration, expected: "in (0, 3600] s" });
     }
     let settings = ArmSettings { human: super::HumanSettings::for_condition(condition), ..settings };
+    let (s, a_2) = (condition.human_strength(), condition.exo_share());
     let mut sim = ArmSim::new(settings)?;
-    let mut pid = match law {
-        ExoLaw::Pid(g) => Some(Pid::new(g)?),
-        _ => None,
-    };
-    let mut fuzzy = match law {
-        ExoLaw::ExtendedFuzzy(g) => Some(ExtendedFuzzy::new(g)?),
-        _ => None,
-    };
+    let mut drive = Drive::new(law)?;
     let steps = (duration / DT).round() as usize;
     let decimate = decimate.max(1);
     let mut trial = Trial::default();
     let (mut sum_sq, mut sum_abs) = (0.0, 0.0);
-    let mut previous_error: Option<f64> = None;
-    let mut exo = [0.0; 4];
+    let mut extra = DriveTorques::default();
     for k in 0..steps {
+        let mut exo = [0.0; 4];
+        exo[FLEXION] = extra.applied();
         let state = *sim.step(exo);
-        if let StepStatus::Halted(cause) = state.status {
-            return Err(ArmError::InvalidSetting {
-                name: "arm simulation",
-                value: state.time,
-                expected: if matches!(cause, super::HaltCause::Human) {
-                    "a human law that runs"
-                } else {
-                    "dynamics that stay finite"
-                },
-            });
-        }
-        let error = state.flexion_error();
-        let rate = previous_error.map_or(0.0, |p| (error - p) / DT);
-        previous_error = Some(error);
-        let input = ControlInput { error, error_rate: rate, angle: state.q[FLEXION] };
-        // The exoskeleton's torque for the next step: its law, plus the assistive torque of
-        // condition 3, within the joint's range.
-        let law_torque = match (&mut pid, &mut fuzzy) {
-            (Some(p), _) => p.step(&input, DT)?,
-            (_, Some(f)) => f.step(&input, DT)?,
-            _ => 0.0,
-        };
-        let assist = match (condition, law) {
-            (_, ExoLaw::None) => 0.0,
-            (Condition::WeakenedAssisted, _) => {
-                let s = condition.human_strength();
-                state.human_torque[FLEXION] * (1.0 - s) / s
-            }
-            _ => 0.0,
-        };
-        exo[FLEXION] = super::TABLE_8[FLEXION].clamp(law_torque + assist);
-        let deg = error.to_degrees();
+        halted(&state)?;
+        // What acted over the step just taken, in the paper's split.
+        let (shoulder, assistive) = (state.human_torque[FLEXION] + extra.through_shoulder, extra.assistive);
+        extra = drive.step(&state, s, a_2)?;
+        let deg = state.flexion_error().to_degrees();
         sum_sq += deg * deg;
         sum_abs += deg.abs();
         trial.mae_deg = trial.mae_deg.max(deg.abs());
         if state.time >= hold_from {
-            trial.hold_human_torque = trial.hold_human_torque.max(state.human_torque[FLEXION].abs());
-            trial.hold_exo_torque = trial.hold_exo_torque.max(state.exo_torque[FLEXION].abs());
+            trial.hold_human_torque = trial.hold_human_torque.max(shoulder.abs());
+            trial.hold_exo_torque = trial.hold_exo_torque.max(assistive.abs());
         }
         if k % decimate == 0 {
             trial.time.push(state.time);
             trial.desired_deg.push(state.q_desired[FLEXION].to_degrees());
             trial.flexion_deg.push(state.q[FLEXION].to_degrees());
-            trial.human_torque.push(state.human_torque[FLEXION]);
-            trial.exo_torque.push(state.exo_torque[FLEXION]);
+            trial.human_torque.push(shoulder);
+            trial.exo_torque.push(assistive);
         }
     }
     let n = steps.max(1) as f64;
@@ -172,12 +213,12 @@ pub const FATIGUE_STRENGTH_LOSS: f64 = 0.3;
 
 /// The fatigue condition, beyond the paper (its stated future work): the human starts at full
 /// strength and loses it with fatigue, `s = 1 - loss * V`, `V` from eq 8 of the MFAC paper
-/// driven by the shoulder's activation `|tau_h| / (s * capacity)` (capacity: Table 8's, by the
-/// torque's direction; a weakened muscle needs a larger share of what is left for the same
-/// torque). The exoskeleton may assist the deficit as it grows: condition 3's `(1 - s) / s`
-/// times the human's torque, with `s` from its own run of the same eq 8 on the human's torque
-/// (the interaction torque an exoskeleton measures), so here it is exact; alone, or on top of a
-/// law.
+/// driven by the shoulder's activation `|tau_shoulder| / (s * capacity)` (capacity: Table 8's,
+/// by the torque's direction; a weakened muscle needs a larger share of what is left for the
+/// same torque). The exoskeleton may assist the deficit as it grows: its assistive block's share
+/// is `a_2 = 1 - s` (condition 3's 30 % when `s` is 0.7), so strength and assistance add up to
+/// the command again; `s` comes from its own run of the same eq 8 on the shoulder's torque, so
+/// here it is exact.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FatigueCondition {
     /// Eq 8's parameters for the shoulder flexors.
@@ -252,14 +293,7 @@ pub fn run_fatigue_trial(
     }
     let settings = ArmSettings { human: super::HumanSettings::default(), ..settings };
     let mut sim = ArmSim::new(settings)?;
-    let mut pid = match law {
-        ExoLaw::Pid(g) => Some(Pid::new(g)?),
-        _ => None,
-    };
-    let mut fuzzy = match law {
-        ExoLaw::ExtendedFuzzy(g) => Some(ExtendedFuzzy::new(g)?),
-        _ => None,
-    };
+    let mut drive = Drive::new(law)?;
     let mut model = exo_core::fatigue::FatigueModel::new(fatigue.params);
     let capacity = super::TABLE_8[FLEXION];
     let steps = (duration / DT).round() as usize;
@@ -270,41 +304,29 @@ pub fn run_fatigue_trial(
     let (mut total_sq, mut total_abs) = (0.0, 0.0);
     let period = trajectory.period();
     let steps_per_cycle = ((period / DT).round() as usize).max(1);
-    let mut previous_error: Option<f64> = None;
-    let mut exo = [0.0; 4];
+    let mut extra = DriveTorques::default();
     let mut strength = 1.0;
     for k in 0..steps {
         sim.set_human_strength(FLEXION, strength)?;
+        let mut exo = [0.0; 4];
+        exo[FLEXION] = extra.applied();
         let state = *sim.step(exo);
-        if let StepStatus::Halted(_) = state.status {
-            return Err(ArmError::InvalidSetting {
-                name: "arm simulation",
-                value: state.time,
-                expected: "a run that stays finite",
-            });
-        }
-        // Eq 8 on the shoulder's activation over the step just taken.
-        let tau_h = state.human_torque[FLEXION];
-        let full = if tau_h >= 0.0 { capacity.upper } else { capacity.lower };
-        let activation = (tau_h.abs() / (strength * full)).min(1.0);
+        halted(&state)?;
+        let (shoulder, assistive) = (state.human_torque[FLEXION] + extra.through_shoulder, extra.assistive);
+        // Eq 8 on the shoulder's activation over the step just taken: its torque over what its
+        // strength leaves of its capacity.
+        let full = if shoulder >= 0.0 { capacity.upper } else { capacity.lower };
+        let activation = (shoulder.abs() / (strength * full)).min(1.0);
         let v = model.step(activation, DT).map_err(|_| ArmError::InvalidSetting {
             name: "shoulder activation",
             value: activation,
             expected: "finite, in [0, 1]",
         })?;
+        let given_with = strength;
         strength = 1.0 - loss * v;
-        let error = state.flexion_error();
-        let rate = previous_error.map_or(0.0, |p| (error - p) / DT);
-        previous_error = Some(error);
-        let input = ControlInput { error, error_rate: rate, angle: state.q[FLEXION] };
-        let law_torque = match (&mut pid, &mut fuzzy) {
-            (Some(p), _) => p.step(&input, DT)?,
-            (_, Some(f)) => f.step(&input, DT)?,
-            _ => 0.0,
-        };
-        let deficit = if assist { tau_h * (1.0 - strength) / strength } else { 0.0 };
-        exo[FLEXION] = super::TABLE_8[FLEXION].clamp(law_torque + deficit);
-        let deg = error.to_degrees();
+        // The deficit's share, 1 - s, so that strength and assistance add up to the command.
+        extra = drive.step(&state, given_with, if assist { 1.0 - given_with } else { 0.0 })?;
+        let deg = state.flexion_error().to_degrees();
         sum_sq += deg * deg;
         n_cycle += 1;
         total_sq += deg * deg;
@@ -313,10 +335,9 @@ pub fn run_fatigue_trial(
         out.trial.mae_deg = out.trial.mae_deg.max(deg.abs());
         let index = (state.time / period).floor();
         let phase = state.time - index * period;
-        let hold = (trajectory.rise_time..trajectory.rise_time + trajectory.hold_time).contains(&phase);
-        if hold {
-            cycle.hold_human_torque = cycle.hold_human_torque.max(tau_h.abs());
-            cycle.hold_exo_torque = cycle.hold_exo_torque.max(state.exo_torque[FLEXION].abs());
+        if (trajectory.rise_time..trajectory.rise_time + trajectory.hold_time).contains(&phase) {
+            cycle.hold_human_torque = cycle.hold_human_torque.max(shoulder.abs());
+            cycle.hold_exo_torque = cycle.hold_exo_torque.max(assistive.abs());
             cycle.v_end_of_hold = v;
             cycle.strength_end_of_hold = strength;
         }
@@ -324,8 +345,8 @@ pub fn run_fatigue_trial(
             out.trial.time.push(state.time);
             out.trial.desired_deg.push(state.q_desired[FLEXION].to_degrees());
             out.trial.flexion_deg.push(state.q[FLEXION].to_degrees());
-            out.trial.human_torque.push(tau_h);
-            out.trial.exo_torque.push(state.exo_torque[FLEXION]);
+            out.trial.human_torque.push(shoulder);
+            out.trial.exo_torque.push(assistive);
             out.fatigue.push(v);
             out.strength.push(strength);
         }
