@@ -122,6 +122,7 @@ impl FlexionTrajectory {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
