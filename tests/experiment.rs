@@ -113,12 +113,14 @@ fn static_and_periodic_squat_reproduce_the_papers_orderings() {
 fn bad_arguments_are_refused_with_a_reason() {
     let out = tempfile::tempdir().expect("temp dir");
     let o = out.path().to_str().expect("utf-8");
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
         (
             &["experiment", "squats", "--out", o],
-            "the experiment must be table1, static-squat, periodic-squat, stairs, all or sweep, got 'squats'",
+            "the experiment must be table1, static-squat, periodic-squat, stairs, upper-limb, all or sweep, got 'squats'",
         ),
         (&["experiment", "static-squat", "--subjects", "s9", "--out", o], "subject must be s1, s2, s3, got 's9'"),
+        // A subject's name is also its files' and keys': one spelling.
+        (&["experiment", "static-squat", "--subjects", "S1", "--out", o], "subject must be s1, s2, s3, got 'S1'"),
         (&["experiment", "static-squat", "--stop-v", "1.5", "--out", o], "stop_v must be in (0, 1), got '1.5'"),
         (&["experiment", "static-squat", "--subjects", "s2", "--out", o], "no GPR model for subject s2"),
         (&["experiment", "static-squat", "--c-f", "s1", "--out", o], "--c-f must be SUBJECT=VALUE, got 's1'"),
@@ -310,7 +312,7 @@ fn table1_names_a_trainer_that_fails_is_missing_or_writes_a_bad_report() {
     let e = stderr(&run);
     assert!(!run.status.success() && e.contains("cannot run") && e.contains("no-such-exo-train"), "{e}");
     // The recording was made once, for all four tries.
-    assert!(std::fs::read_to_string(Path::new(o).join("table1/s1-rec.key")).is_ok());
+    assert!(std::fs::read_to_string(Path::new(o).join("table1/s1-rec.stamp.json")).is_ok());
 
     // Without --exo-train, none on PATH and no EXO_TRAIN: a clear refusal.
     let run = Command::new(env!("CARGO_BIN_EXE_exo"))

@@ -144,8 +144,8 @@ impl ExperimentOptions {
         if self.subjects.is_empty() {
             return bad("subjects", "at least one of s1, s2, s3", String::new());
         }
-        if let Some(s) = self.subjects.iter().find(|s| !matches!(s.as_str(), "s1" | "s2" | "s3")) {
-            return bad("subject", "s1, s2, s3", s.clone());
+        for s in &self.subjects {
+            crate::paper_subject(s, "subject")?;
         }
         if !(self.stop_v.is_finite() && self.stop_v > 0.0 && self.stop_v < 1.0) {
             return bad("stop_v", "in (0, 1)", self.stop_v.to_string());
@@ -160,9 +160,7 @@ impl ExperimentOptions {
             return bad("w_r", "within [0, 1]", w.to_string());
         }
         for (subject, model) in &self.models {
-            if !matches!(subject.as_str(), "s1" | "s2" | "s3") {
-                return bad("model's subject", "s1, s2, s3", subject.clone());
-            }
+            crate::paper_subject(subject, "model's subject")?;
             if let Some(c) = model.c_f.filter(|c| !(c.is_finite() && *c > 0.0)) {
                 return bad(&format!("C_F of {subject}"), "> 0 s", c.to_string());
             }
@@ -189,11 +187,7 @@ impl ExperimentOptions {
             key: String,
             c_f: f64,
         }
-        let preset = exo_sim::Preset::parse(subject).ok_or_else(|| ExperimentError::Invalid {
-            setting: "subject".into(),
-            value: subject.to_owned(),
-            allowed: "s1, s2, s3",
-        })?;
+        let preset = crate::paper_subject(subject, "subject")?;
         let dir = self.out.join("calibration");
         let path = dir.join(format!("{subject}.json"));
         let key = digest(&[subject.as_bytes(), &self.seed.to_le_bytes(), env!("CARGO_PKG_VERSION").as_bytes()]);

@@ -56,6 +56,23 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ExperimentError> {
     std::fs::rename(&tmp, path).map_err(fail)
 }
 
+/// What a result was made from: the digest of its inputs, kept beside it so that a re-run reuses
+/// the result while the digest is unchanged.
+#[derive(Debug, Serialize, serde::Deserialize, PartialEq)]
+struct Stamp {
+    key: String,
+}
+
+/// Whether the stamp at `path` says its result was made from inputs with digest `key`.
+pub fn stamp_matches(path: &Path, key: &str) -> bool {
+    read_bounded(path).ok().and_then(|t| serde_json::from_str::<Stamp>(&t).ok()).is_some_and(|s| s.key == key)
+}
+
+/// Writes the stamp of a result made from inputs with digest `key` (after the result itself).
+pub fn write_stamp(path: &Path, key: &str) -> Result<(), ExperimentError> {
+    write_json(path, &Stamp { key: key.to_owned() })
+}
+
 /// Writes `value` as pretty JSON.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ExperimentError> {
     let text = serde_json::to_string_pretty(value)

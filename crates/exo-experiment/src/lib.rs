@@ -23,8 +23,18 @@ pub use sweep::{
     sweep_trials, write_sweep,
 };
 pub use table1::{Table1Options, Table1Outcome, Table1Row, find_exo_train, run_table1};
-pub use upper_limb::{UpperLimbLaw, UpperLimbOptions, UpperLimbOutcome, UpperLimbRow, run_upper_limb};
 pub use trial::{Base, Cycle, LawSpec, Metrics, Series, SubjectModel, Trial, TrialSpec, run_trial, run_trial_of};
+pub use upper_limb::{UpperLimbLaw, UpperLimbOptions, UpperLimbOutcome, UpperLimbRow, run_upper_limb};
+
+/// The paper's subject named `subject` exactly (`s1`, `s2`, `s3`: the name is also a file and a
+/// key, so no other spelling), else the error that says which are.
+pub(crate) fn paper_subject(subject: &str, setting: &str) -> Result<exo_sim::Preset, ExperimentError> {
+    exo_sim::Preset::parse(subject).filter(|p| p.id() == subject).ok_or_else(|| ExperimentError::Invalid {
+        setting: setting.to_owned(),
+        value: subject.to_owned(),
+        allowed: "s1, s2, s3",
+    })
+}
 
 /// Why an experiment could not run or write its results.
 #[derive(Debug, thiserror::Error)]

@@ -14,12 +14,12 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use exo_sim::{Preset, SubjectSpec};
+use exo_sim::SubjectSpec;
 use serde::{Deserialize, Serialize};
 
 use crate::ExperimentError;
 use crate::figures::{Bars, Figure, Panel, save};
-use crate::files::{digest, read_bounded, write_atomic, write_json};
+use crate::files::{digest, read_bounded, stamp_matches, write_atomic, write_json, write_stamp};
 use crate::paper::{self, EXPLAIN_ABOVE, TABLE_I};
 use crate::parallel::{parallel_map, workers};
 
@@ -94,23 +94,13 @@ struct Rmse {
     rmse_test: f64,
 }
 
-/// What a subject's result was made from: reused while it is unchanged.
-#[derive(Debug, Serialize, Deserialize, PartialEq)]
-struct Stamp {
-    key: String,
-}
-
 /// Records and trains `subject` under `dir` (or reuses what is there); its cells and kernel.
 fn subject_cells(
     subject: &str,
     options: &Table1Options,
     dir: &Path,
 ) -> Result<(Vec<Table1Row>, String), ExperimentError> {
-    let preset = Preset::parse(subject).ok_or_else(|| ExperimentError::Invalid {
-        setting: "subject".into(),
-        value: subject.to_owned(),
-        allowed: "s1, s2, s3",
-    })?;
+    let preset = crate::paper_subject(subject, "subject")?;
     let model = dir.join("models").join(format!("{subject}.gpr.json"));
     let report = dir.join(format!("{subject}.train.json"));
     let stamp_path = dir.join(format!("{subject}.stamp.json"));
@@ -120,17 +110,14 @@ fn subject_cells(
         options.exo_train.to_string_lossy().as_bytes(),
         env!("CARGO_PKG_VERSION").as_bytes(),
     ]);
-    let stamp = Stamp { key };
-    let reusable = model.is_file()
-        && report.is_file()
-        && read_bounded(&stamp_path).ok().and_then(|t| serde_json::from_str::<Stamp>(&t).ok()).as_ref() == Some(&stamp);
+    let reusable = model.is_file() && report.is_file() && stamp_matches(&stamp_path, &key);
     if !reusable {
         let rec_name = format!("{subject}-rec");
         let rec = dir.join(&rec_name);
         // The recording depends on the subject and seed only: kept across a failed or changed fit.
         let rec_key = digest(&[subject.as_bytes(), &options.seed.to_le_bytes(), env!("CARGO_PKG_VERSION").as_bytes()]);
-        let rec_stamp = dir.join(format!("{subject}-rec.key"));
-        if read_bounded(&rec_stamp).ok().as_deref() != Some(rec_key.as_str()) {
+        let rec_stamp = dir.join(format!("{subject}-rec.stamp.json"));
+        if !stamp_matches(&rec_stamp, &rec_key) {
             if options.progress {
                 eprintln!("table1: recording {subject}'s motions M1-M4 (seed {})", options.seed);
             }
@@ -139,7 +126,7 @@ fn subject_cells(
             let record_options = exo_sim::record::RecordOptions { seed: options.seed, ..Default::default() };
             exo_sim::record::record(&spec, exo_sim::TEMPLATE_URDF, &rec, &record_options)
                 .map_err(|e| ExperimentError::Run { trial: format!("{subject} recording"), reason: e.to_string() })?;
-            write_atomic(&rec_stamp, rec_key.as_bytes())?;
+            write_stamp(&rec_stamp, &rec_key)?;
         }
         if options.progress {
             eprintln!("table1: fitting {subject}'s GPR with {}", options.exo_train.display());
@@ -176,7 +163,7 @@ fn subject_cells(
                 ),
             });
         }
-        write_json(&stamp_path, &stamp)?;
+        write_stamp(&stamp_path, &key)?;
     }
     let text = read_bounded(&report)?;
     let parsed: TrainReport = serde_json::from_str(&text)
@@ -217,13 +204,7 @@ fn subject_cells(
 /// Records, trains and tabulates every subject of `options`, writing `OUT/table1/`.
 pub fn run_table1(options: &Table1Options) -> Result<Table1Outcome, ExperimentError> {
     for s in &options.subjects {
-        if Preset::parse(s).is_none() {
-            return Err(ExperimentError::Invalid {
-                setting: "subject".into(),
-                value: s.clone(),
-                allowed: "s1, s2, s3",
-            });
-        }
+        crate::paper_subject(s, "subject")?;
     }
     let dir = options.out.join("table1");
     std::fs::create_dir_all(dir.join("models"))
