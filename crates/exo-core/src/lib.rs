@@ -2,6 +2,7 @@
 
 pub mod arm_ik;
 pub mod bounded_file;
+pub mod cocontraction;
 pub mod dh;
 pub mod dynamics;
 pub mod fatigue;
