@@ -14,6 +14,7 @@ mod knee;
 mod log;
 mod mfac;
 mod signal;
+mod stiffness;
 
 /// A Python ValueError with `e`'s message: how every binding reports a refused argument.
 fn value_error(e: impl std::fmt::Display) -> PyErr {
@@ -33,5 +34,6 @@ fn _exo(py: Python<'_>, m: &Bound<'_, PyModule>) -> PyResult<()> {
     log::register(py, m)?;
     mfac::register(py, m)?;
     signal::register(py, m)?;
+    stiffness::register(py, m)?;
     Ok(())
 }

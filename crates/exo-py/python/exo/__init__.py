@@ -5,7 +5,7 @@ signal processing, Gaussian-process muscle-activation models and the MFAC contro
 Zhang et al., "Muscle Fatigue-Aware Controller for a Semi-Rigid Knee Exoskeleton" (T-ASE 2025);
 and, for the upper-limb exoskeleton of Ali & Tokhi ("extended-based fuzzy"), its DH kinematics and
 closed-form IK (``exo.arm``) and the Mamdani fuzzy engine with the paper's rule bases
-(``exo.fuzzy``); a session's MCAP log as pandas DataFrames (``exo.log.read``); the paper's
+(``exo.fuzzy``); the EMG co-contraction command laws of Borzelli et al. (``exo.stiffness``); a session's MCAP log as pandas DataFrames (``exo.log.read``); the paper's
 experiments (``exo.experiments.run``) and population sweeps on threads or Ray (``exo.sweep.run``)
 as DataFrames.
 """
@@ -25,6 +25,7 @@ from exo import gpr
 from exo import mfac
 from exo import arm
 from exo import fuzzy
+from exo import stiffness
 from exo import log
 from exo import experiments
 from exo import sweep

@@ -1,0 +1,165 @@
+//! Bindings of `exo_core::cocontraction` as the submodule `exo._exo._stiffness` (wrapped by the
+//! Python module `exo.stiffness`): the stiffness study's co-contraction and command laws, the
+//! Rust code itself, on numpy arrays or one sample at a time.
+
+use exo_core::cocontraction::{self as cc, CommandStrategy, SampleStatus, StiffnessLaw};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArrayLikeDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use crate::value_error;
+
+/// A 1-D float array from any array-like.
+fn vec1(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+    let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> =
+        obj.extract().map_err(|e| PyValueError::new_err(format!("{name} must be a 1-D array of floats: {e}")))?;
+    if arr.ndim() != 1 {
+        return Err(PyValueError::new_err(format!("{name} must be 1-D, got {} dimensions", arr.ndim())));
+    }
+    Ok(arr.as_array().iter().copied().collect())
+}
+
+/// The law named `name` (`control`, `baseline`, `proportional`, `integral`, with `window_s`
+/// for the last; `integral-1s` and `integral-2s` name the study's two).
+fn law(name: &str, window_s: Option<f64>) -> PyResult<StiffnessLaw> {
+    let n = name.to_ascii_lowercase().replace(['_', ' '], "-");
+    let law = match (n.as_str(), window_s) {
+        ("control", None) => StiffnessLaw::Control,
+        ("baseline", None) => StiffnessLaw::Baseline,
+        ("proportional", None) => StiffnessLaw::Proportional,
+        ("integral", Some(w)) => StiffnessLaw::Integral { window_s: w },
+        ("integral-1s", None) => StiffnessLaw::Integral { window_s: 1.0 },
+        ("integral-2s", None) => StiffnessLaw::Integral { window_s: 2.0 },
+        ("integral", None) => return Err(value_error("law 'integral' needs window_s")),
+        (_, Some(_))
+            if matches!(n.as_str(), "control" | "baseline" | "proportional" | "integral-1s" | "integral-2s") =>
+        {
+            return Err(value_error(format!("law '{name}' takes no window_s")));
+        }
+        _ => {
+            return Err(value_error(format!(
+                "law must be control, baseline, proportional, integral-1s, integral-2s or integral, got '{name}'"
+            )));
+        }
+    };
+    Ok(law)
+}
+
+fn status_name(s: SampleStatus) -> &'static str {
+    match s {
+        SampleStatus::Used => "used",
+        SampleStatus::Clamped => "clamped",
+        SampleStatus::Rejected => "rejected",
+    }
+}
+
+/// `co_contraction(flexor, extensor, flexor_rest, flexor_mvcc, extensor_rest, extensor_mvcc)`:
+/// per sample, `min` of the two envelopes rest-subtracted and normalised to the maximum voluntary
+/// co-contraction (NaN where either sample is not finite).
+#[pyfunction]
+fn co_contraction<'py>(
+    py: Python<'py>,
+    flexor: &Bound<'py, PyAny>,
+    extensor: &Bound<'py, PyAny>,
+    flexor_rest: f64,
+    flexor_mvcc: f64,
+    extensor_rest: f64,
+    extensor_mvcc: f64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (f, e) = (vec1(flexor, "flexor")?, vec1(extensor, "extensor")?);
+    if f.len() != e.len() {
+        return Err(value_error(format!("flexor has {} samples, extensor {}", f.len(), e.len())));
+    }
+    let pair = cc::CoContraction::new(flexor_rest, flexor_mvcc, extensor_rest, extensor_mvcc).map_err(value_error)?;
+    Ok(f.iter().zip(&e).map(|(&a, &b)| pair.of(a, b)).collect::<Vec<f64>>().into_pyarray(py))
+}
+
+/// `running_mean(x, window)`: the mean of the last `window` samples at each sample (of fewer
+/// until the window has filled), as the Integral laws keep it.
+#[pyfunction]
+fn running_mean<'py>(py: Python<'py>, x: &Bound<'py, PyAny>, window: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let x = vec1(x, "x")?;
+    if let Some(k) = x.iter().position(|v| !v.is_finite()) {
+        return Err(value_error(format!("x[{k}] is {}, not finite", x[k])));
+    }
+    let mut m = cc::RunningMean::new(window).map_err(value_error)?;
+    Ok(x.iter().map(|&v| m.push(v)).collect::<Vec<f64>>().into_pyarray(py))
+}
+
+/// `command(law, c, threshold=0.25, rate_hz=100.0, window_s=None)`: the law run over the
+/// co-contraction samples `c`; `(scale, co_contraction, status)` per sample, the status
+/// `"used"`, `"clamped"` or `"rejected"`.
+#[pyfunction]
+#[pyo3(signature = (law_name, c, threshold = cc::PAPER_THRESHOLD, rate_hz = cc::PAPER_RATE_HZ, window_s = None))]
+fn command<'py>(
+    py: Python<'py>,
+    law_name: &str,
+    c: &Bound<'py, PyAny>,
+    threshold: f64,
+    rate_hz: f64,
+    window_s: Option<f64>,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Vec<&'static str>)> {
+    let c = vec1(c, "c")?;
+    let mut s = CommandStrategy::new(law(law_name, window_s)?, threshold, rate_hz).map_err(value_error)?;
+    let (mut scale, mut used, mut status) =
+        (Vec::with_capacity(c.len()), Vec::with_capacity(c.len()), Vec::with_capacity(c.len()));
+    for &x in &c {
+        let out = s.step(x);
+        scale.push(out.scale);
+        used.push(out.co_contraction);
+        status.push(status_name(out.status));
+    }
+    Ok((scale.into_pyarray(py), used.into_pyarray(py), status))
+}
+
+/// One law, a sample at a time, as a device runs it.
+#[pyclass(name = "CommandStrategy", module = "exo._exo._stiffness")]
+struct PyCommandStrategy {
+    inner: CommandStrategy,
+}
+
+#[pymethods]
+impl PyCommandStrategy {
+    #[new]
+    #[pyo3(signature = (law_name, threshold = cc::PAPER_THRESHOLD, rate_hz = cc::PAPER_RATE_HZ, window_s = None))]
+    fn new(law_name: &str, threshold: f64, rate_hz: f64, window_s: Option<f64>) -> PyResult<Self> {
+        Ok(Self { inner: CommandStrategy::new(law(law_name, window_s)?, threshold, rate_hz).map_err(value_error)? })
+    }
+
+    /// One co-contraction sample in: `(scale, co_contraction, status)`.
+    fn step(&mut self, c: f64) -> (f64, f64, &'static str) {
+        let out = self.inner.step(c);
+        (out.scale, out.co_contraction, status_name(out.status))
+    }
+
+    /// Back to the start.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// The study's name of the law.
+    #[getter]
+    fn name(&self) -> &'static str {
+        self.inner.law().name()
+    }
+
+    /// The integral window, samples (None for the other laws).
+    #[getter]
+    fn window(&self) -> Option<usize> {
+        self.inner.window()
+    }
+}
+
+/// Creates the submodule `_stiffness` and adds it to `parent`.
+pub fn register(py: Python<'_>, parent: &Bound<'_, PyModule>) -> PyResult<()> {
+    let m = PyModule::new(py, "_stiffness")?;
+    m.add_function(wrap_pyfunction!(co_contraction, &m)?)?;
+    m.add_function(wrap_pyfunction!(running_mean, &m)?)?;
+    m.add_function(wrap_pyfunction!(command, &m)?)?;
+    m.add_class::<PyCommandStrategy>()?;
+    m.add("PAPER_THRESHOLD", cc::PAPER_THRESHOLD)?;
+    m.add("PAPER_RATE_HZ", cc::PAPER_RATE_HZ)?;
+    m.add("MAX_CO_CONTRACTION", cc::MAX_CO_CONTRACTION)?;
+    parent.add_submodule(&m)?;
+    Ok(())
+}
