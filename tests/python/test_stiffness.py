@@ -79,3 +79,43 @@ def test_bad_inputs_raise_value_error_naming_them(call, message):
     with pytest.raises(ValueError, match=None) as e:
         call()
     assert message in str(e.value), str(e.value)
+
+
+# The study's EMG chain and measures, against SciPy called directly.
+import scipy.signal as ss
+import scipy.stats
+
+
+def test_the_band_at_1_khz_is_scipys_20_hz_high_pass_and_scipy_refuses_the_literal_band():
+    np.testing.assert_allclose(st.study_band(1000.0), ss.butter(2, 20.0, "highpass", fs=1000.0, output="sos"), atol=1e-12)
+    with pytest.raises(ValueError):
+        ss.butter(2, [20.0, 500.0], "bandpass", fs=1000.0, output="sos")
+    np.testing.assert_allclose(st.study_band(2000.0), ss.butter(2, [20.0, 500.0], "bandpass", fs=2000.0, output="sos"), atol=1e-12)
+
+
+def test_the_envelope_and_the_median_frequency_match_scipy():
+    rng = np.random.default_rng(3)
+    raw = rng.standard_normal(8000) * (1.0 + 0.5 * np.sin(np.arange(8000) / 700.0))
+    band = ss.sosfiltfilt(ss.butter(2, 20.0, "highpass", fs=1000.0, output="sos"), raw)
+    env = ss.sosfiltfilt(ss.butter(2, 5.0, "low", fs=1000.0, output="sos"), np.abs(band))[::10]
+    np.testing.assert_allclose(st.envelope_100hz(raw), env, rtol=0, atol=1e-9)
+    f, p = ss.welch(band, fs=1000.0, nperseg=1000, noverlap=500)
+    inside = (f >= 20.0) & (f <= 500.0)
+    f, p = f[inside], p[inside]
+    cum = np.concatenate([[0.0], np.cumsum((p[1:] + p[:-1]) / 2 * np.diff(f))])
+    j = np.searchsorted(cum, cum[-1] / 2) - 1
+    median = f[j] + (cum[-1] / 2 - cum[j]) / (cum[j + 1] - cum[j]) * (f[j + 1] - f[j])
+    assert st.median_frequency_of(raw) == pytest.approx(median, abs=1e-9)
+
+
+def test_task_error_metabolic_cost_and_slope():
+    rng = np.random.default_rng(5)
+    w, t = rng.standard_normal(300), rng.standard_normal(300)
+    assert st.task_error(w, t) == pytest.approx(np.sqrt(np.mean((w - t) ** 2)), abs=1e-12)
+    assert st.metabolic_cost(w, t) == pytest.approx(np.sum(w**2 + t**2), rel=1e-13)
+    y = 60 + 0.7 * np.arange(7) + rng.standard_normal(7)
+    assert st.regression_slope(y) == pytest.approx(scipy.stats.linregress(np.arange(1, 8), y).slope, abs=1e-12)
+    with pytest.raises(ValueError, match="a slope needs 2 values"):
+        st.regression_slope([1.0])
+    with pytest.raises(ValueError, match="a multiple of 100 Hz"):
+        st.envelope_100hz(np.zeros(2000), fs=1050.0)

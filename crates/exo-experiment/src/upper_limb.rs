@@ -311,34 +311,12 @@ fn trial_figure(law: UpperLimbLaw, figure: &str, series: &[(UpperLimbLaw, u8, Tr
     }
     for (_, c, t) in &mine {
         let color = usize::from(*c) - 1;
-        trajectory.lines.push(Line {
-            label: format!("condition {c}"),
-            x: t.time.clone(),
-            y: t.flexion_deg.clone(),
-            color,
-            dashed: false,
-        });
-        error.lines.push(Line {
-            label: format!("condition {c}"),
-            x: t.time.clone(),
-            y: t.desired_deg.iter().zip(&t.flexion_deg).map(|(d, a)| d - a).collect(),
-            color,
-            dashed: false,
-        });
-        torque.lines.push(Line {
-            label: format!("human, condition {c}"),
-            x: t.time.clone(),
-            y: t.human_torque.clone(),
-            color,
-            dashed: false,
-        });
-        torque.lines.push(Line {
-            label: format!("exoskeleton, condition {c}"),
-            x: t.time.clone(),
-            y: t.exo_torque.clone(),
-            color,
-            dashed: true,
-        });
+        let line = |label: String, y: Vec<f64>, dashed: bool| Line { label, x: t.time.clone(), y, color, dashed };
+        trajectory.lines.push(line(format!("condition {c}"), t.flexion_deg.clone(), false));
+        let error_deg = t.desired_deg.iter().zip(&t.flexion_deg).map(|(d, a)| d - a).collect();
+        error.lines.push(line(format!("condition {c}"), error_deg, false));
+        torque.lines.push(line(format!("human, condition {c}"), t.human_torque.clone(), false));
+        torque.lines.push(line(format!("exoskeleton, condition {c}"), t.exo_torque.clone(), true));
     }
     let hold = |label: &str| Mark::Vertical { x: HOLD_FROM_S, label: label.into(), color: 7 };
     trajectory.marks.push(hold("hold from 10 s"));

@@ -24,7 +24,7 @@ fn shape_of(a: &PyArrayLikeDyn<'_, f64, AllowTypeChange>) -> String {
 }
 
 /// A 1-D float64 vector from any array-like; ValueError names `name` and the shape otherwise.
-fn vec1(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
+pub(crate) fn vec1(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
     let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = obj
         .extract()
         .map_err(|e| PyValueError::new_err(format!("{name} must be a 1-D array of floats: {e}")))?;

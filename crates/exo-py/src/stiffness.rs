@@ -1,23 +1,15 @@
-//! Bindings of `exo_core::cocontraction` as the submodule `exo._exo._stiffness` (wrapped by the
-//! Python module `exo.stiffness`): the stiffness study's co-contraction and command laws, the
-//! Rust code itself, on numpy arrays or one sample at a time.
+//! Bindings of `exo_core::cocontraction` and `exo_core::signal::stiffness` as the submodule
+//! `exo._exo._stiffness` (wrapped by the Python module `exo.stiffness`): the stiffness study's
+//! co-contraction and command laws, the Rust code itself, on numpy arrays or one sample at a
+//! time, and its EMG chain and measures.
 
 use exo_core::cocontraction::{self as cc, CommandStrategy, SampleStatus, StiffnessLaw};
-use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArrayLikeDyn, PyUntypedArrayMethods};
-use pyo3::exceptions::PyValueError;
+use exo_core::signal;
+use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 
+use crate::signal::vec1;
 use crate::value_error;
-
-/// A 1-D float array from any array-like.
-fn vec1(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
-    let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> =
-        obj.extract().map_err(|e| PyValueError::new_err(format!("{name} must be a 1-D array of floats: {e}")))?;
-    if arr.ndim() != 1 {
-        return Err(PyValueError::new_err(format!("{name} must be 1-D, got {} dimensions", arr.ndim())));
-    }
-    Ok(arr.as_array().iter().copied().collect())
-}
 
 /// The law named `name` (`control`, `baseline`, `proportional`, `integral`, with `window_s`
 /// for the last; `integral-1s` and `integral-2s` name the study's two).
@@ -112,6 +104,51 @@ fn command<'py>(
     Ok((scale.into_pyarray(py), used.into_pyarray(py), status))
 }
 
+/// `study_band(fs=1000.0)`: the study's "20-500 Hz" band as SOS (the 20 Hz high-pass where 500 Hz
+/// is at or above Nyquist), 2nd order, to be run forward and backward.
+#[pyfunction]
+#[pyo3(signature = (fs = signal::stiffness::STUDY_FS_HZ))]
+fn study_band<'py>(py: Python<'py>, fs: f64) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+    let sos = signal::stiffness::study_band(fs).map_err(value_error)?;
+    let rows: Vec<Vec<f64>> = sos.sections().iter().map(|s| s.to_vec()).collect();
+    numpy::PyArray2::from_vec2(py, &rows).map_err(value_error)
+}
+
+/// `envelope_100hz(raw, fs=1000.0)`: the study's band (zero lag), rectification, the 5 Hz
+/// low-pass (zero lag) and every `fs / 100`-th sample.
+#[pyfunction]
+#[pyo3(signature = (raw, fs = signal::stiffness::STUDY_FS_HZ))]
+fn envelope_100hz<'py>(py: Python<'py>, raw: &Bound<'py, PyAny>, fs: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    Ok(signal::stiffness::envelope_100hz(&vec1(raw, "raw")?, fs).map_err(value_error)?.into_pyarray(py))
+}
+
+/// `task_error(wrist, target)`: the RMS of their difference (Sec. 2.4).
+#[pyfunction]
+fn task_error(wrist: &Bound<'_, PyAny>, target: &Bound<'_, PyAny>) -> PyResult<f64> {
+    signal::stiffness::task_error(&vec1(wrist, "wrist")?, &vec1(target, "target")?).map_err(value_error)
+}
+
+/// `metabolic_cost(m_ecr, m_fcr)`: `sum(m_ECR^2 + m_FCR^2)` (Sec. 2.5).
+#[pyfunction]
+fn metabolic_cost(m_ecr: &Bound<'_, PyAny>, m_fcr: &Bound<'_, PyAny>) -> PyResult<f64> {
+    signal::stiffness::metabolic_cost(&vec1(m_ecr, "m_ecr")?, &vec1(m_fcr, "m_fcr")?).map_err(value_error)
+}
+
+/// `median_frequency_of(raw, fs=1000.0)`: the band, the Welch PSD of 1 s segments with 0.5 s
+/// overlap, the median frequency in 20-500 Hz (Sec. 2.7).
+#[pyfunction]
+#[pyo3(signature = (raw, fs = signal::stiffness::STUDY_FS_HZ))]
+fn median_frequency_of(raw: &Bound<'_, PyAny>, fs: f64) -> PyResult<f64> {
+    signal::stiffness::median_frequency_of(&vec1(raw, "raw")?, fs).map_err(value_error)
+}
+
+/// `regression_slope(y)`: the least-squares slope of `y` over 1, 2, ... (the median frequency
+/// over the repetitions).
+#[pyfunction]
+fn regression_slope(y: &Bound<'_, PyAny>) -> PyResult<f64> {
+    signal::stiffness::regression_slope(&vec1(y, "y")?).map_err(value_error)
+}
+
 /// One law, a sample at a time, as a device runs it.
 #[pyclass(name = "CommandStrategy", module = "exo._exo._stiffness")]
 struct PyCommandStrategy {
@@ -156,6 +193,12 @@ pub fn register(py: Python<'_>, parent: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(co_contraction, &m)?)?;
     m.add_function(wrap_pyfunction!(running_mean, &m)?)?;
     m.add_function(wrap_pyfunction!(command, &m)?)?;
+    m.add_function(wrap_pyfunction!(study_band, &m)?)?;
+    m.add_function(wrap_pyfunction!(envelope_100hz, &m)?)?;
+    m.add_function(wrap_pyfunction!(task_error, &m)?)?;
+    m.add_function(wrap_pyfunction!(metabolic_cost, &m)?)?;
+    m.add_function(wrap_pyfunction!(median_frequency_of, &m)?)?;
+    m.add_function(wrap_pyfunction!(regression_slope, &m)?)?;
     m.add_class::<PyCommandStrategy>()?;
     m.add("PAPER_THRESHOLD", cc::PAPER_THRESHOLD)?;
     m.add("PAPER_RATE_HZ", cc::PAPER_RATE_HZ)?;

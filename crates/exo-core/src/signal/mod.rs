@@ -4,7 +4,9 @@
 //! Butterworth band-pass 20-450 Hz, full-wave rectification, 2nd-order 1 Hz low-pass applied
 //! forward and backward (zero phase), normalization by MVC (eq 7), resampling 1000 Hz -> 200 Hz
 //! and 250 equally spaced points per motion pattern (Sec. III-B). Plus the Welch PSD and its
-//! median frequency (eq 1 of section 2.7 of `emg-stiffness-command-strategies.md`).
+//! median frequency (eq 1 of section 2.7 of `emg-stiffness-command-strategies.md`), and that
+//! study's own chain and measures ([`stiffness`]: its band at 1 kHz, 100 Hz envelope, task error,
+//! metabolic cost, median frequency and its slope over repetitions).
 //!
 //! The design and filtering functions follow SciPy (`butter(..., output='sos')`, `sosfilt`,
 //! `sosfilt_zi`, `sosfiltfilt`, `welch`) and agree with it to 1e-9 (checked in
@@ -19,11 +21,12 @@ mod emg;
 mod error;
 mod sos;
 mod spectral;
+pub mod stiffness;
 
 pub use butter::{Band, MAX_ORDER, butter};
 pub use emg::{
-    EnvelopeFilter, MvcNormalization, Phase, envelope, equally_spaced, equally_spaced_indices,
-    RestSubtraction, normalize_mvc, rectify, resample_to,
+    EnvelopeFilter, MvcNormalization, Phase, RestSubtraction, envelope, equally_spaced,
+    equally_spaced_indices, normalize_mvc, rectify, resample_to,
 };
 pub use error::SignalError;
 pub use sos::{Sos, SosFilter, sosfilt, sosfilt_zi, sosfiltfilt};

@@ -98,7 +98,11 @@ pub fn welch(
         }
     }
     // One-sided: double all bins but DC and, for even nperseg, Nyquist.
-    let doubled_end = if nperseg.is_multiple_of(2) { n_bins - 1 } else { n_bins };
+    let doubled_end = if nperseg.is_multiple_of(2) {
+        n_bins - 1
+    } else {
+        n_bins
+    };
     for (k, d) in density.iter_mut().enumerate() {
         let one_sided = if k >= 1 && k < doubled_end { 2.0 } else { 1.0 };
         *d *= one_sided * scale / n_segments as f64;

@@ -15,6 +15,12 @@ the same numbers bit for bit::
     c = st.co_contraction(fcr, ecr, fcr_rest, fcr_mvcc, ecr_rest, ecr_mvcc)   # 100 Hz envelopes
     scale, used, status = st.command("integral-1s", c)
     law = st.CommandStrategy("integral-2s"); law.step(0.12)   # (scale, mean, "used")
+
+and the study's EMG chain and measures (``exo_core::signal::stiffness``): ``study_band`` (its
+"20-500 Hz" at 1 kHz is the 20 Hz high-pass: 500 Hz is the Nyquist frequency there),
+``envelope_100hz``, ``task_error`` (Sec. 2.4), ``metabolic_cost`` (Sec. 2.5),
+``median_frequency_of`` (Sec. 2.7: Welch with 0.5 s overlap, 20-500 Hz) and
+``regression_slope`` (its slope over the repetitions).
 """
 
 from exo._exo import _stiffness as _native
@@ -23,6 +29,12 @@ CommandStrategy = _native.CommandStrategy
 co_contraction = _native.co_contraction
 command = _native.command
 running_mean = _native.running_mean
+study_band = _native.study_band
+envelope_100hz = _native.envelope_100hz
+task_error = _native.task_error
+metabolic_cost = _native.metabolic_cost
+median_frequency_of = _native.median_frequency_of
+regression_slope = _native.regression_slope
 PAPER_THRESHOLD = _native.PAPER_THRESHOLD
 PAPER_RATE_HZ = _native.PAPER_RATE_HZ
 MAX_CO_CONTRACTION = _native.MAX_CO_CONTRACTION
@@ -34,5 +46,11 @@ __all__ = [
     "PAPER_THRESHOLD",
     "co_contraction",
     "command",
+    "envelope_100hz",
+    "median_frequency_of",
+    "metabolic_cost",
+    "regression_slope",
     "running_mean",
+    "study_band",
+    "task_error",
 ]

@@ -45,3 +45,21 @@ class CommandStrategy:
     def name(self) -> str: ...
     @property
     def window(self) -> Optional[int]: ...
+
+def study_band(fs: float = 1000.0) -> _F64:
+    """The study's "20-500 Hz" band as SOS, 2nd order (the 20 Hz high-pass at 1 kHz)."""
+
+def envelope_100hz(raw: npt.ArrayLike, fs: float = 1000.0) -> _F64:
+    """Band (zero lag), rectify, 5 Hz low-pass (zero lag), every fs/100-th sample."""
+
+def task_error(wrist: npt.ArrayLike, target: npt.ArrayLike) -> float:
+    """RMS of wrist - target (Sec. 2.4)."""
+
+def metabolic_cost(m_ecr: npt.ArrayLike, m_fcr: npt.ArrayLike) -> float:
+    """sum(m_ECR^2 + m_FCR^2) (Sec. 2.5)."""
+
+def median_frequency_of(raw: npt.ArrayLike, fs: float = 1000.0) -> float:
+    """Band, Welch (1 s segments, 0.5 s overlap), median frequency in 20-500 Hz (Sec. 2.7)."""
+
+def regression_slope(y: npt.ArrayLike) -> float:
+    """Least-squares slope of y over 1, 2, ..."""
