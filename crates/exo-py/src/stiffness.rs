@@ -78,6 +78,9 @@ fn running_mean<'py>(py: Python<'py>, x: &Bound<'py, PyAny>, window: usize) -> P
     Ok(x.iter().map(|&v| m.push(v)).collect::<Vec<f64>>().into_pyarray(py))
 }
 
+/// A law's run over samples as Python gets it: scales, the co-contractions used, statuses.
+type Commanded<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Vec<&'static str>);
+
 /// `command(law, c, threshold=0.25, rate_hz=100.0, window_s=None)`: the law run over the
 /// co-contraction samples `c`; `(scale, co_contraction, status)` per sample, the status
 /// `"used"`, `"clamped"` or `"rejected"`.
@@ -90,7 +93,7 @@ fn command<'py>(
     threshold: f64,
     rate_hz: f64,
     window_s: Option<f64>,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Vec<&'static str>)> {
+) -> PyResult<Commanded<'py>> {
     let c = vec1(c, "c")?;
     let mut s = CommandStrategy::new(law(law_name, window_s)?, threshold, rate_hz).map_err(value_error)?;
     let (mut scale, mut used, mut status) =
