@@ -215,7 +215,7 @@ pub struct InjectedFault {
     pub fault: EmulatedFault,
     /// Session time, s.
     pub session_s: f64,
-    /// `CLOCK_MONOTONIC`, ns.
+    /// `CLOCK_MONOTONIC` as the injection started, ns.
     pub monotonic_ns: u64,
 }
 
@@ -704,8 +704,11 @@ fn run_world(
         crate::realtime::sleep_until_ns(deadline);
         let session_s = (k + 1) as f64 * 1e-3;
         while let Some(f) = faults.get(next_fault).filter(|f| f.at_s <= session_s) {
+            // Stamped as the injection starts: an unplugged port is visible to the controller as
+            // soon as it closes, which may be before `inject` (waiting on the devices' lock) returns.
+            let monotonic_ns = crate::realtime::monotonic_ns();
             inject(&emulators, f.fault);
-            let injected = InjectedFault { fault: f.fault, session_s, monotonic_ns: crate::realtime::monotonic_ns() };
+            let injected = InjectedFault { fault: f.fault, session_s, monotonic_ns };
             on_fault(&injected);
             end.injected.push(injected);
             next_fault += 1;
