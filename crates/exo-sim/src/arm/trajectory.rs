@@ -135,7 +135,8 @@ mod tests {
         let mut k = 0.0;
         while k < end + 5.0 {
             let (a, b) = (t.sample(k - h), t.sample(k + h));
-            assert!((b.q - a.q).abs() < 1e-6, "continuous at {k}");
+            // At most the raise's peak rate (1.875 amplitude / rise time, 0.29 rad/s) over 2h.
+            assert!((b.q - a.q).abs() < 1e-5, "continuous at {k}");
             let mid = t.sample(k);
             assert!(
                 ((b.q - a.q) / (2.0 * h) - mid.v).abs() < 1e-4,
