@@ -24,6 +24,7 @@ fn any_input() -> impl Strategy<Value = f64> {
 fn defuzzifier() -> impl Strategy<Value = Defuzzifier> {
     prop_oneof![
         (2usize..400).prop_map(|points| Defuzzifier::Centroid(Discretisation::Linspace { points })),
+        // A fraction of the output's width, scaled in `system`.
         (0.001f64..0.5).prop_map(|f| Defuzzifier::Centroid(Discretisation::Arange { step: f })),
         Just(Defuzzifier::ExactCentroid),
     ]
@@ -82,6 +83,16 @@ fn system() -> impl Strategy<Value = Mamdani> {
             (Just(out), Just(d), rules)
         })
         .prop_map(|(out, defuzzifier, rules)| {
+            // An arange step is drawn as a fraction (at most a half) of the output's width, so the
+            // discretisation has at least two points on any universe: an absolute step wider than
+            // a narrow universe is a refused setting, not an engine property.
+            let width = out.universe().max() - out.universe().min();
+            let defuzzifier = match defuzzifier {
+                Defuzzifier::Centroid(Discretisation::Arange { step }) => {
+                    Defuzzifier::Centroid(Discretisation::Arange { step: step * width })
+                }
+                d => d,
+            };
             let five = LinguisticVariable::standard_five;
             Mamdani::new([five("x0"), five("x1")], out, rules, &Settings { defuzzifier }).unwrap()
         })
