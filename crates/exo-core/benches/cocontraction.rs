@@ -1,6 +1,9 @@
 //! One step of the stiffness study's command laws (`cocontraction`; Borzelli et al., Sec. 2.3):
 //! the co-contraction of two envelope samples, then the Proportional law or the Integral law
 //! with its 2 s window (200 samples at 100 Hz). Goal: a law step with the 2 s window under 50 ns.
+//! And the whole online chain per 1 kHz sample for two channels ([`EmgCommandChain`]: the study's
+//! band and 5 Hz envelope on each raw channel, every tenth sample the co-contraction and the
+//! Integral 2 s law). Goal: under 200 ns.
 //!
 //! Reproduce: `cargo bench -p exo-core --bench cocontraction`.
 
@@ -8,7 +11,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use exo_core::cocontraction::{
-    CoContraction, CommandStrategy, PAPER_RATE_HZ, PAPER_THRESHOLD, StiffnessLaw,
+    CoContraction, CommandStrategy, EmgCommandChain, PAPER_RATE_HZ, PAPER_THRESHOLD, StiffnessLaw,
 };
 
 fn bench(c: &mut Criterion) {
@@ -47,6 +50,35 @@ fn bench(c: &mut Criterion) {
             let (f, e) = envelopes[k & 255];
             k += 1;
             black_box(proportional.step(pair.of(black_box(f), black_box(e))))
+        })
+    });
+    let Ok(mut chain) = EmgCommandChain::new(
+        1000.0,
+        pair,
+        StiffnessLaw::Integral { window_s: 2.0 },
+        PAPER_THRESHOLD,
+    ) else {
+        eprintln!("cannot build the chain");
+        std::process::exit(1);
+    };
+    // Raw EMG-like samples (a pseudo-random carrier), 4096 of them, cycled.
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    let raw: Vec<(f64, f64)> = (0..4096)
+        .map(|_| {
+            let mut next = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            (40.0 * next(), 55.0 * next())
+        })
+        .collect();
+    group.bench_function("emg_chain_two_channels_per_sample", |b| {
+        b.iter(|| {
+            let (f, e) = raw[k & 4095];
+            k += 1;
+            black_box(chain.step(black_box(f), black_box(e)))
         })
     });
     group.finish();

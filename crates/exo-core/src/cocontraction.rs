@@ -23,6 +23,10 @@
 //! summed in integers, so the running mean has no drift however long it runs, and equals the
 //! mean of the quantised samples to the last bit of the one division.
 //!
+//! [`EmgCommandChain`] is the whole online path of a device: two raw EMG channels at 1 kHz
+//! through the study's envelope chain run causally ([`crate::signal::stiffness::OnlineStudyEnvelope`]),
+//! their co-contraction and a law, a command every 10 ms.
+//!
 //! # On the knee device
 //!
 //! The same laws command exo's knee exoskeleton from two EMG channels of the knee's antagonists
@@ -33,6 +37,7 @@
 //! the knee unaided, is given less. Which sign a device wants is a design choice the study
 //! leaves open; `1 - scale` is the other one.
 
+use crate::signal::stiffness::OnlineStudyEnvelope;
 use crate::signal::{MvcNormalization, SignalError};
 
 /// The study's co-contraction threshold: from it on the aid is full (the perturbation nothing).
@@ -393,6 +398,79 @@ impl CommandStrategy {
     }
 }
 
+/// The online path from two raw EMG channels to a command: each channel through the study's
+/// envelope chain run causally, their co-contraction, a law. Allocation-free after `new`.
+#[derive(Debug, Clone)]
+pub struct EmgCommandChain {
+    flexor: OnlineStudyEnvelope,
+    extensor: OnlineStudyEnvelope,
+    pair: CoContraction,
+    strategy: CommandStrategy,
+    last: StiffnessCommand,
+}
+
+impl EmgCommandChain {
+    /// Raw EMG at `fs` (a multiple of 100 Hz), the channels' normalisation `pair` (rest and
+    /// maximum co-contraction of each envelope, measured through the same online chain), and
+    /// the law, which runs at the envelope's 100 Hz.
+    pub fn new(
+        fs: f64,
+        pair: CoContraction,
+        law: StiffnessLaw,
+        threshold: f64,
+    ) -> Result<Self, CoContractionError> {
+        let strategy = CommandStrategy::new(
+            law,
+            threshold,
+            crate::signal::stiffness::STUDY_ENVELOPE_RATE_HZ,
+        )?;
+        let last = strategy.last;
+        Ok(Self {
+            flexor: OnlineStudyEnvelope::new(fs)?,
+            extensor: OnlineStudyEnvelope::new(fs)?,
+            pair,
+            strategy,
+            last,
+        })
+    }
+
+    /// One raw sample of each channel. `Some(command)` every `fs / 100`-th sample; a sample
+    /// pair with a non-finite value is refused for both channels (they stay in step) and
+    /// answered at once with the last command, [`SampleStatus::Rejected`].
+    #[inline]
+    pub fn step(&mut self, flexor: f64, extensor: f64) -> Option<StiffnessCommand> {
+        if !(flexor.is_finite() && extensor.is_finite()) {
+            return Some(StiffnessCommand {
+                status: SampleStatus::Rejected,
+                ..self.last
+            });
+        }
+        // Both are finite, so neither filter refuses: their phases stay equal.
+        let f = self.flexor.step(flexor).ok().flatten();
+        let e = self.extensor.step(extensor).ok().flatten();
+        match (f, e) {
+            (Some(f), Some(e)) => {
+                self.last = self.strategy.step(self.pair.of(f, e));
+                Some(self.last)
+            }
+            _ => None,
+        }
+    }
+
+    /// The law's last command.
+    pub fn last(&self) -> StiffnessCommand {
+        self.last
+    }
+
+    /// Back to rest: filters, window and the reference scale.
+    pub fn reset(&mut self) {
+        self.flexor.reset();
+        self.extensor.reset();
+        self.strategy.reset();
+        self.last = self.strategy.last;
+    }
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -472,5 +550,34 @@ mod tests {
         let c = CoContraction::new(2.0, 12.0, 1.0, 21.0).unwrap();
         assert!((c.of(7.0, 11.0) - 0.5).abs() < 1e-15);
         assert!(c.of(f64::NAN, 11.0).is_nan());
+    }
+
+    #[test]
+    fn the_chain_commands_every_tenth_sample_from_both_channels_and_refuses_a_bad_pair() {
+        let pair = CoContraction::new(0.0, 1.0, 0.0, 1.0).unwrap();
+        let mut chain =
+            EmgCommandChain::new(1000.0, pair, StiffnessLaw::Proportional, 0.25).unwrap();
+        let mut flexor = crate::signal::stiffness::OnlineStudyEnvelope::new(1000.0).unwrap();
+        let mut extensor = crate::signal::stiffness::OnlineStudyEnvelope::new(1000.0).unwrap();
+        let mut law = CommandStrategy::new(StiffnessLaw::Proportional, 0.25, 100.0).unwrap();
+        let mut commands = 0;
+        for k in 0..2000 {
+            let (f, e) = ((k as f64 * 0.9).sin() * 0.3, (k as f64 * 1.3).cos() * 0.2);
+            if k == 777 {
+                let refused = chain.step(f64::NAN, e).unwrap();
+                assert_eq!(refused.status, SampleStatus::Rejected);
+                assert_eq!(refused.scale, chain.last().scale);
+            }
+            let got = chain.step(f, e);
+            let want = match (flexor.step(f).unwrap(), extensor.step(e).unwrap()) {
+                (Some(a), Some(b)) => Some(law.step(pair.of(a, b))),
+                _ => None,
+            };
+            assert_eq!(got, want, "{k}");
+            commands += usize::from(got.is_some());
+        }
+        assert_eq!(commands, 200);
+        chain.reset();
+        assert_eq!(chain.last().scale, 1.0);
     }
 }

@@ -20,6 +20,12 @@
 //!   Matlab's `pwelch` default is Hamming: the median frequency moves by far less than a bin)
 //!   and the frequency splitting its power in 20-500 Hz in halves; its fatigue measure is the
 //!   least-squares slope over the repetitions ([`regression_slope`]).
+//! - **Online** ([`OnlineStudyEnvelope`]): the same chain causal, sample by sample, for a device
+//!   that commands from it as it records (the study's chain is offline and zero-lag; a device
+//!   cannot look ahead): the band and the 5 Hz low-pass each run once forward (2nd order, so
+//!   half the offline attenuation), rectification between, every tenth output kept at 1 kHz.
+//!   The causal 5 Hz low-pass delays the envelope by about 45 ms, inside the 30-100 ms by which
+//!   EMG leads tension (the study's Introduction).
 
 use super::error::{SignalError, check_finite, check_positive};
 use super::{Band, Sos, butter, median_frequency, sosfiltfilt, welch};
@@ -127,6 +133,60 @@ pub fn regression_slope(y: &[f64]) -> Result<f64, SignalError> {
     Ok(sxy / sxx)
 }
 
+/// The study's envelope chain online: raw EMG at `fs` in, a 100 Hz envelope sample out every
+/// `fs / 100`-th sample. Allocation-free after [`OnlineStudyEnvelope::new`], O(1) per sample.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OnlineStudyEnvelope {
+    band: super::SosFilter,
+    low: super::SosFilter,
+    decimate: u32,
+    phase: u32,
+}
+
+impl OnlineStudyEnvelope {
+    /// The chain at `fs`, a multiple of 100 Hz (1 kHz: the study's), starting at rest.
+    pub fn new(fs: f64) -> Result<Self, SignalError> {
+        check_positive("fs", fs)?;
+        let step = fs / STUDY_ENVELOPE_RATE_HZ;
+        if (step - step.round()).abs() > 1e-9 || !(1.0..=1e4).contains(&step) {
+            return Err(SignalError::InvalidValue {
+                name: "fs",
+                value: fs,
+                requirement: "a multiple of 100 Hz, at most 1 MHz",
+            });
+        }
+        Ok(Self {
+            band: super::SosFilter::new(&study_band(fs)?),
+            low: super::SosFilter::new(&butter(2, Band::LowPass(STUDY_ENVELOPE_HZ), Some(fs))?),
+            decimate: step.round() as u32,
+            phase: 0,
+        })
+    }
+
+    /// One raw sample: `Ok(Some(envelope))` on every `fs / 100`-th sample, `Ok(None)` between.
+    /// A non-finite sample is refused (an error), the state unchanged: it neither enters the
+    /// filters nor counts towards the next output.
+    #[inline]
+    pub fn step(&mut self, raw: f64) -> Result<Option<f64>, SignalError> {
+        let band = self.band.step(raw)?;
+        let envelope = self.low.step(band.abs())?;
+        self.phase += 1;
+        if self.phase == self.decimate {
+            self.phase = 0;
+            Ok(Some(envelope))
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// Back to rest.
+    pub fn reset(&mut self) {
+        self.band.reset();
+        self.low.reset();
+        self.phase = 0;
+    }
+}
+
 fn same_length(
     name_a: &'static str,
     a: &[f64],
@@ -164,6 +224,35 @@ mod tests {
         assert!((hp.gain_at(499.0, 1000.0) - 1.0).abs() < 1e-3);
         let bp = study_band(2000.0).unwrap();
         assert!((bp.gain_at(500.0, 2000.0).powi(2) - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_online_chain_is_the_causal_chain_decimated_and_refuses_non_finite_samples() {
+        let x: Vec<f64> = (0..3000)
+            .map(|k| (k as f64 * 0.37).sin() * (1.0 + (k as f64 * 0.003).sin()))
+            .collect();
+        let band = super::super::sosfilt(&study_band(1000.0).unwrap(), &x).unwrap();
+        let rect: Vec<f64> = band.iter().map(|v| v.abs()).collect();
+        let low = butter(2, Band::LowPass(STUDY_ENVELOPE_HZ), Some(1000.0)).unwrap();
+        let want = super::super::sosfilt(&low, &rect).unwrap();
+        let mut online = OnlineStudyEnvelope::new(1000.0).unwrap();
+        let mut got = Vec::new();
+        for (k, v) in x.iter().enumerate() {
+            if k == 1500 {
+                assert!(online.step(f64::NAN).is_err());
+                assert!(online.step(f64::INFINITY).is_err());
+            }
+            if let Some(e) = online.step(*v).unwrap() {
+                got.push((k, e));
+            }
+        }
+        assert_eq!(got.len(), 300);
+        for (k, e) in got {
+            assert_eq!(k % 10, 9);
+            assert!((e - want[k]).abs() < 1e-12, "{k}: {e} vs {}", want[k]);
+        }
+        assert!(OnlineStudyEnvelope::new(1050.0).is_err());
+        assert!(OnlineStudyEnvelope::new(f64::NAN).is_err());
     }
 
     #[test]
