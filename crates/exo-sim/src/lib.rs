@@ -33,6 +33,7 @@ pub mod rng;
 pub mod sensors;
 mod settings;
 pub mod subject;
+pub mod wrist;
 
 use core::time::Duration;
 use std::sync::Arc;
