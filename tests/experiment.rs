@@ -1,5 +1,5 @@
-//! `exo experiment`: the MFAC paper's static and periodic squat on S1 and the upper-limb paper's
-//! trials, through the command line, checked for their files, the orderings the papers report, a
+//! `exo experiment`: the MFAC paper's static and periodic squat on S1, the upper-limb paper's
+//! trials and the stiffness-command study, through the command line, checked for their files, the orderings the papers report, a
 //! report whose numbers are those of the data, the reuse of finished trials, and its refusals of
 //! bad arguments.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -116,7 +116,7 @@ fn bad_arguments_are_refused_with_a_reason() {
     let cases: [(&[&str], &str); 6] = [
         (
             &["experiment", "squats", "--out", o],
-            "the experiment must be table1, static-squat, periodic-squat, stairs, upper-limb, all or sweep, got 'squats'",
+            "the experiment must be table1, static-squat, periodic-squat, stairs, upper-limb, stiffness, all or sweep, got 'squats'",
         ),
         (&["experiment", "static-squat", "--subjects", "s9", "--out", o], "subject must be s1, s2, s3, got 's9'"),
         // A subject's name is also its files' and keys': one spelling.
@@ -401,4 +401,116 @@ fn upper_limb_writes_tables_12_13_figures_and_a_report_of_its_own_data() {
     assert!(at("deficit", "2", 5) > at("deficit", "1", 5), "the exoskeleton's share grows");
     assert!(dir.join("fig-fatigue.png").is_file() && dir.join("fatigue-pid.csv").is_file());
     assert!(report.contains("## Beyond the paper: a fatiguing human (condition 4)"));
+}
+
+/// Rows of a CSV file as maps from its header's names.
+fn csv_rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().expect("a header").split(',').map(str::to_owned).collect();
+    lines.map(|l| header.iter().cloned().zip(l.split(',').map(str::to_owned)).collect()).collect()
+}
+
+#[test]
+fn stiffness_runs_the_five_sessions_and_reports_the_orderings_of_its_own_data() {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = out.path().to_str().expect("utf-8");
+    // The statistics need the Python package, built after cargo's tests: a Python that cannot
+    // run is reported, not fatal (tests/python/test_stiffness_experiment.py runs them).
+    let run = exo(&["experiment", "stiffness", "--out", o, "--evaluations", "40", "--python", "/nonexistent/python3"]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(String::from_utf8_lossy(&run.stdout).contains("statistics not run: see the report"));
+    let dir = out.path().join("stiffness");
+    for f in [
+        "tracking.csv",
+        "isometric.csv",
+        "borg.csv",
+        "mvt.csv",
+        "slopes.csv",
+        "example-p1.csv",
+        "fig5-example.png",
+        "fig8-task-error.svg",
+        "fig9-metabolic-cost.png",
+        "fig10-fatigue.png",
+        "report.md",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} written");
+    }
+    let tracking = csv_rows(&dir.join("tracking.csv"));
+    assert_eq!(tracking.len(), 9 * 5 * 6, "9 participants, 5 sessions, 6 repetitions");
+    let sessions = ["Baseline", "Proportional", "Integral 1s", "Integral 2s", "Control"];
+    let mean = |column: &str, session: &str| -> f64 {
+        let v: Vec<f64> = tracking
+            .iter()
+            .filter(|r| r["session"] == session && r["repetition"] != "1")
+            .map(|r| r[column].parse::<f64>().expect("number"))
+            .collect();
+        assert_eq!(v.len(), 45, "{session}: repetitions 2-6 of nine participants");
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let error = sessions.map(|s| mean("task_error_deg", s));
+    let cost = sessions.map(|s| mean("metabolic_cost", s));
+    let scale = sessions.map(|s| mean("mean_scale", s));
+    // The study's orderings that the model reproduces, from the data: task error higher in
+    // Baseline than in every other session; metabolic cost highest in Baseline, lowest in Control.
+    assert!(error[1..].iter().all(|e| *e < error[0]), "{error:?}");
+    assert!(cost[1..].iter().all(|c| *c < cost[0]) && cost[..4].iter().all(|c| *c > cost[4]), "{cost:?}");
+    // The laws: no aid in Baseline, no perturbation in Control, the co-contraction's share between.
+    assert_eq!((scale[0], scale[4]), (1.0, 0.0));
+    assert!(scale[1..4].iter().all(|s| (0.3..0.95).contains(s)), "{scale:?}");
+    // Baseline is day 1 and Control day 5 for everyone; the aided days are shuffled.
+    for r in &tracking {
+        match r["session"].as_str() {
+            "Baseline" => assert_eq!(r["day"], "1"),
+            "Control" => assert_eq!(r["day"], "5"),
+            _ => assert!(["2", "3", "4"].contains(&r["day"].as_str())),
+        }
+    }
+    let orders: std::collections::HashSet<String> = (1..=9)
+        .map(|p| {
+            let mut days: Vec<(String, String)> = tracking
+                .iter()
+                .filter(|r| r["participant"] == p.to_string() && r["repetition"] == "1")
+                .map(|r| (r["day"].clone(), r["session"].clone()))
+                .collect();
+            days.sort();
+            days.into_iter().map(|(_, s)| s).collect::<Vec<_>>().join(",")
+        })
+        .collect();
+    assert!(orders.len() > 1, "the aided sessions are shuffled per participant");
+    // Seven isometric blocks, both tasks, both muscles; median frequencies of surface EMG.
+    let isometric = csv_rows(&dir.join("isometric.csv"));
+    assert_eq!(isometric.len(), 9 * 5 * 7 * 2 * 2);
+    assert!(
+        isometric.iter().all(|r| (40.0..200.0).contains(&r["median_frequency_hz"].parse::<f64>().expect("number")))
+    );
+    let borg = csv_rows(&dir.join("borg.csv"));
+    assert_eq!(borg.len(), 45);
+    for r in &borg {
+        for k in ["pf_initial", "pf_final"] {
+            let v: f64 = r[k].parse().expect("number");
+            assert!((0.0..=10.0).contains(&v) && (2.0 * v).fract() == 0.0, "CR10 in half points: {v}");
+        }
+    }
+    // The report's numbers are the data's.
+    let report = std::fs::read_to_string(dir.join("report.md")).expect("report");
+    for (k, s) in sessions.iter().enumerate() {
+        let row = cell(&report, s, 1);
+        assert!(row.starts_with(&format!("{:.3} ±", error[k])), "{s}: {row} vs {}", error[k]);
+        assert!(cell(&report, s, 2).starts_with(&format!("{:.3} ±", cost[k])), "{s}");
+    }
+    assert!(report.contains("| Task error is higher in Baseline than in every other session (Sec. 3.2, p < 0.001) |"));
+    assert!(report.contains("The statistics were not run: cannot run /nonexistent/python3"));
+    assert!(report.contains("### Where the simulation differs, and why"));
+    // Bad settings are refused before anything runs.
+    for (args, message) in [
+        (&["--participants", "10"][..], "participants must be in [1, 9]"),
+        (&["--evaluations", "3"][..], "evaluations must be in [10, 10000]"),
+    ] {
+        let mut all = vec!["experiment", "stiffness", "--out", o];
+        all.extend_from_slice(args);
+        let run = exo(&all);
+        assert_eq!(run.status.code(), Some(1), "{args:?}");
+        assert!(String::from_utf8_lossy(&run.stderr).contains(message), "{}", String::from_utf8_lossy(&run.stderr));
+    }
 }

@@ -1,6 +1,7 @@
 //! `exo experiment static-squat|periodic-squat|stairs|all`: the MFAC paper's experiments of
 //! Sec. IV (Figs. 7, 9, 10) on the simulated subjects, and `upper-limb`, the upper-limb paper's
-//! Sec. 3 on the simulated arm, with their data, figures and report (exo-experiment).
+//! Sec. 3 on the simulated arm, and `stiffness`, the stiffness-command study on simulated
+//! participants, with their data, figures and report (exo-experiment).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -13,7 +14,8 @@ use exo_experiment::{Experiment, ExperimentOptions, SubjectModel};
 pub struct ExperimentArgs {
     /// table1 (GPR RMSE per subject and motion, Table I), static-squat (Fig. 7), periodic-squat
     /// (Figs. 9-10a), stairs (Figs. 9-10b), upper-limb (the upper-limb paper's Tables 12-13,
-    /// Figs. 12 and 14), all, or sweep (a population of wearers across laws and w_r).
+    /// Figs. 12 and 14), stiffness (the EMG stiffness-command study's Figs. 5, 8-10), all, or
+    /// sweep (a population of wearers across laws and w_r).
     name: String,
     /// Output folder (created if missing); a re-run reuses the trials already in it.
     #[arg(long, default_value = "exo-experiments")]
@@ -63,6 +65,16 @@ pub struct ExperimentArgs {
     /// `upper-limb`: cycles of condition 4, the fatiguing human (0: not run).
     #[arg(long, default_value_t = 8)]
     fatigue_cycles: u32,
+    /// `stiffness`: how many of the study's nine participants.
+    #[arg(long, default_value_t = 9)]
+    participants: usize,
+    /// `stiffness`: each participant's scorings of their internal model per repetition.
+    #[arg(long, default_value_t = 150)]
+    evaluations: usize,
+    /// `stiffness`: the Python with `exo[stats]` that runs the statistics [default: $EXO_PYTHON,
+    /// else python3].
+    #[arg(long)]
+    python: Option<PathBuf>,
     /// Worker threads [default: one per core].
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -84,9 +96,13 @@ pub fn run(args: &ExperimentArgs) -> Result<(), String> {
     if args.name == "sweep" {
         return sweep(args);
     }
-    if args.name == "upper-limb" {
+    if args.name == "upper-limb" || args.name == "stiffness" {
         let started = std::time::Instant::now();
-        upper_limb(args)?;
+        if args.name == "stiffness" {
+            stiffness(args)?;
+        } else {
+            upper_limb(args)?;
+        }
         eprintln!("exo experiment: done in {:.1} s", started.elapsed().as_secs_f64());
         return Ok(());
     }
@@ -94,7 +110,7 @@ pub fn run(args: &ExperimentArgs) -> Result<(), String> {
         "all" | "table1" => Experiment::ALL.to_vec(),
         name => vec![Experiment::parse(name).ok_or_else(|| {
             format!(
-                "the experiment must be table1, static-squat, periodic-squat, stairs, upper-limb, all or sweep, got '{name}'"
+                "the experiment must be table1, static-squat, periodic-squat, stairs, upper-limb, stiffness, all or sweep, got '{name}'"
             )
         })?],
     };
@@ -152,12 +168,32 @@ pub fn run(args: &ExperimentArgs) -> Result<(), String> {
     }
     if args.name == "all" {
         reports.push(upper_limb(args)?);
+        reports.push(stiffness(args)?);
         let path = args.out.join("report.md");
         std::fs::write(&path, reports.join("\n")).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         println!("report: {}", path.display());
     }
     eprintln!("exo experiment: done in {:.1} s", started.elapsed().as_secs_f64());
     Ok(())
+}
+
+/// `exo experiment stiffness`: Borzelli et al.'s five sessions on the simulated participants.
+fn stiffness(args: &ExperimentArgs) -> Result<String, String> {
+    let mut options = exo_experiment::StiffnessOptions::new(&args.out);
+    options.seed = args.seed;
+    options.participants = args.participants;
+    options.evaluations = args.evaluations;
+    options.threads = args.threads;
+    options.python = args.python.clone();
+    let outcome = exo_experiment::run_stiffness(&options).map_err(|e| e.to_string())?;
+    println!(
+        "stiffness: {} sessions, {} files under {}{}",
+        outcome.sessions.len(),
+        outcome.files.len(),
+        args.out.join("stiffness").display(),
+        if outcome.statistics { "" } else { " (statistics not run: see the report)" }
+    );
+    Ok(outcome.report)
 }
 
 /// `exo experiment upper-limb`: Ali & Tokhi's two laws at Table 9's conditions; its report.

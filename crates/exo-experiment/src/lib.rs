@@ -7,6 +7,7 @@ mod files;
 pub mod overview;
 pub mod paper;
 mod parallel;
+pub mod stiffness;
 pub mod sweep;
 pub mod table1;
 pub mod trial;
@@ -18,6 +19,7 @@ pub use emg::EmgReference;
 pub use experiments::{Experiment, ExperimentOptions, Outcome, run_experiment};
 pub use overview::plot_log;
 pub use parallel::{on_worker, parallel_map, workers};
+pub use stiffness::{StiffnessOptions, StiffnessOutcome, run_stiffness};
 pub use sweep::{
     SweepRow, SweepSpec, SweepTrial, calibrate_member, run_sweep, run_sweep_trial, sweep_member, sweep_row, sweep_rows,
     sweep_trials, write_sweep,
