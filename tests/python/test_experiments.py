@@ -248,3 +248,15 @@ def test_table1_for_s1_tabulates_exo_trains_fit_of_a_fresh_recording(tmp_path):
     again = exo.experiments.run("table1", subjects=["s1"], out=tmp_path)["table1"]
     assert model.stat().st_mtime_ns == stamp
     pd.testing.assert_frame_equal(again.summary, r.summary)
+
+
+def test_stiffness_returns_the_studys_tables_and_statistics(tmp_path):
+    r = exo.experiments.run("stiffness", out=tmp_path, participants=3, evaluations=20)["stiffness"]
+    assert len(r.summary) == 3 * 5 * 6, "three participants, five sessions, six tracking blocks"
+    assert set(r.summary.session) == {"Baseline", "Proportional", "Integral 1s", "Integral 2s", "Control"}
+    assert len(r.cycles) == 3 * 5 * 7 * 4, "seven isometric blocks, two tasks, two muscles"
+    assert set(r.series) == {"borg", "mvt", "slopes", "example"}
+    assert r.statistics is not None and r.statistics["meta"]["participants"] == 3
+    assert "## Statistics (Sec. 2.8)" in r.report
+    with pytest.raises(ValueError, match="participants must be in"):
+        exo.experiments.run("stiffness", out=tmp_path, participants=12)

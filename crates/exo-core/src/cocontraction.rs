@@ -398,6 +398,10 @@ impl CommandStrategy {
     }
 }
 
+/// The largest raw EMG magnitude [`EmgCommandChain`] takes, in the channels' units (1e12: no
+/// amplifier gives it in any unit; a sample beyond is a fault, and would overflow the filters).
+pub const MAX_RAW_EMG: f64 = 1e12;
+
 /// The online path from two raw EMG channels to a command: each channel through the study's
 /// envelope chain run causally, their co-contraction, a law. Allocation-free after `new`.
 #[derive(Debug, Clone)]
@@ -435,17 +439,19 @@ impl EmgCommandChain {
     }
 
     /// One raw sample of each channel. `Some(command)` every `fs / 100`-th sample; a sample
-    /// pair with a non-finite value is refused for both channels (they stay in step) and
-    /// answered at once with the last command, [`SampleStatus::Rejected`].
+    /// pair with a value that is not finite or beyond +-[`MAX_RAW_EMG`] is refused for both
+    /// channels (they stay in step, and no filter state can overflow) and answered at once
+    /// with the last command, [`SampleStatus::Rejected`].
     #[inline]
     pub fn step(&mut self, flexor: f64, extensor: f64) -> Option<StiffnessCommand> {
-        if !(flexor.is_finite() && extensor.is_finite()) {
+        // NaN fails the comparison too.
+        if !(flexor.abs() <= MAX_RAW_EMG && extensor.abs() <= MAX_RAW_EMG) {
             return Some(StiffnessCommand {
                 status: SampleStatus::Rejected,
                 ..self.last
             });
         }
-        // Both are finite, so neither filter refuses: their phases stay equal.
+        // Both are bounded, so neither filter refuses: their phases stay equal.
         let f = self.flexor.step(flexor).ok().flatten();
         let e = self.extensor.step(extensor).ok().flatten();
         match (f, e) {

@@ -1,10 +1,12 @@
 //! The co-contraction command laws of the stiffness study: the running window against a plain
 //! mean on random signals, the scale's bounds for any input (NaN, infinities, negative, huge),
-//! and no allocation after construction.
+//! and no allocation after construction; the same of the whole online chain from two raw EMG
+//! channels ([`EmgCommandChain`]).
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use exo_core::cocontraction::{
-    CommandStrategy, PAPER_RATE_HZ, PAPER_THRESHOLD, RunningMean, SampleStatus, StiffnessLaw,
+    CoContraction, CommandStrategy, EmgCommandChain, MAX_RAW_EMG, PAPER_RATE_HZ, PAPER_THRESHOLD,
+    RunningMean, SampleStatus, StiffnessLaw,
 };
 use proptest::prelude::*;
 
@@ -60,6 +62,37 @@ proptest! {
     }
 }
 
+proptest! {
+    #[test]
+    fn the_chain_commands_in_0_1_from_any_raw_samples(
+        raw in proptest::collection::vec((prop_oneof![
+            any::<f64>(),
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(1e300),
+            -500.0_f64..500.0,
+        ], -500.0_f64..500.0), 1..3000),
+    ) {
+        let pair = CoContraction::new(3.0, 80.0, 4.0, 90.0).unwrap();
+        let mut chain =
+            EmgCommandChain::new(1000.0, pair, StiffnessLaw::Integral { window_s: 1.0 }, PAPER_THRESHOLD).unwrap();
+        let mut finite = 0_usize;
+        for &(f, e) in &raw {
+            let out = chain.step(f, e);
+            if f.abs() <= MAX_RAW_EMG && e.abs() <= MAX_RAW_EMG {
+                finite += 1;
+                // Every tenth accepted sample pair gives a command.
+                prop_assert_eq!(out.is_some(), finite % 10 == 0);
+            } else {
+                prop_assert_eq!(out.map(|c| c.status), Some(SampleStatus::Rejected));
+            }
+            if let Some(c) = out {
+                prop_assert!((0.0..=1.0).contains(&c.scale), "{c:?}");
+            }
+        }
+    }
+}
+
 #[test]
 fn the_laws_allocate_nothing_after_construction() {
     let mut laws: Vec<CommandStrategy> = [
@@ -81,4 +114,21 @@ fn the_laws_allocate_nothing_after_construction() {
     });
     assert_eq!(allocations, 0);
     assert!(sum > 0.0);
+    let pair = CoContraction::new(3.0, 80.0, 4.0, 90.0).unwrap();
+    let mut chain = EmgCommandChain::new(
+        1000.0,
+        pair,
+        StiffnessLaw::Integral { window_s: 2.0 },
+        PAPER_THRESHOLD,
+    )
+    .unwrap();
+    let allocations = exo_testkit::allocations_in(|| {
+        for k in 0..100_000 {
+            let x = 40.0 * (k as f64 * 1.7).sin();
+            if let Some(c) = chain.step(x, if k % 777 == 0 { f64::NAN } else { -x }) {
+                sum += c.scale;
+            }
+        }
+    });
+    assert_eq!(allocations, 0, "the chain allocates nothing per sample");
 }

@@ -264,16 +264,21 @@ fn draw_bars<DB: DrawingBackend>(
     bars: &Bars,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let n = bars.categories.len().max(1);
-    let y_hi = panel
-        .y_range
-        .map_or_else(|| padded_range(bars.series.iter().flat_map(|s| s.2.iter().copied()).chain([0.0])).1, |r| r.1);
+    // Bars grow from zero, up or down: the range always holds 0.
+    let (y_lo, y_hi) = panel.y_range.unwrap_or_else(|| {
+        let values = || bars.series.iter().flat_map(|s| s.2.iter().copied()).filter(|v| v.is_finite());
+        let (lo, hi) = padded_range(values().chain([0.0]));
+        let negative = values().any(|v| v < 0.0);
+        let positive = values().any(|v| v > 0.0);
+        (if negative { lo } else { 0.0 }, if positive || !negative { hi } else { 0.0 })
+    });
     let categories = bars.categories.clone();
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, ("sans-serif", 16))
         .margin(8)
         .x_label_area_size(36)
         .y_label_area_size(56)
-        .build_cartesian_2d(-0.5..n as f64 - 0.5, 0.0..y_hi)?;
+        .build_cartesian_2d(-0.5..n as f64 - 0.5, y_lo..y_hi)?;
     chart
         .configure_mesh()
         .x_desc(&panel.x_label)

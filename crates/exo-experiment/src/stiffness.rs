@@ -442,13 +442,12 @@ fn fig5(sessions: &[SessionOutcome]) -> Figure {
 /// participants and repetitions 2-6.
 fn per_repetition_figure(sessions: &[SessionOutcome], summary: &Summary, measure: Measure) -> Figure {
     type Of = fn(&exo_sim::wrist::session::TrackingBlock) -> f64;
-    let (name, unit, f, stats): (&str, &str, Of, [(f64, f64); 5]) =
-        match measure {
-            Measure::TaskError => ("task error", "task error [deg]", |r| r.task_error_deg, summary.task_error),
-            Measure::MetabolicCost => {
-                ("metabolic cost", "metabolic cost [-]", |r| r.metabolic_cost, summary.metabolic_cost)
-            }
-        };
+    let (name, unit, f, stats): (&str, &str, Of, [(f64, f64); 5]) = match measure {
+        Measure::TaskError => ("task error", "task error [deg]", |r| r.task_error_deg, summary.task_error),
+        Measure::MetabolicCost => {
+            ("metabolic cost", "metabolic cost [-]", |r| r.metabolic_cost, summary.metabolic_cost)
+        }
+    };
     let mut a = Panel {
         title: format!("(A) participant 1: {name} per repetition"),
         x_label: "repetition".into(),
@@ -561,27 +560,31 @@ mod why {
     pub const COST_BASELINE: &str = "the Baseline participant co-contracts to stiffen the wrist against the full perturbation; \
         if another session costs more, its participant traded effort for a lower error than in Baseline (the cost J weighs \
         both).";
-    pub const COST_INTEGRAL: &str = "the simulated participant is optimal for every law. The study's explanation (Sec. 4) is \
-        that under Proportional the wearer must co-contract through the whole cycle, while an Integral window lets them \
-        co-contract where moving costs least. But an optimal wearer under Proportional also co-contracts more where moving \
-        costs least (co-contraction c on top of a movement drive r costs (r + c)^2 - r^2 = 2rc + c^2, least where r is), and \
-        there the perturbation falls at once; the windows only spread that fall over 1-2 s. With the wrist's only load its \
-        passive stiffness, the movement's drive varies little over the cycle, the chosen patterns are nearly constant \
-        (the pattern's coefficients are in `tracking.csv`: its harmonics are small beside its mean), and the three aided laws cost about the same. \
-        The study's participants were not optimal controllers with a perfect model of the device, which is what the model \
-        assumes.";
+    pub const COST_INTEGRAL_1S: &str = "the simulated participant is optimal for every law, and under the Integral laws \
+        finds patterns that cost less for the same error: with about the same mean co-contraction, they place it differently \
+        in the movement's cycle (the pattern's coefficients are in `tracking.csv`), where it adds less to the moving \
+        muscle's drive (co-contraction c on a movement drive r costs (r + c)^2 - r^2 = 2rc + c^2). Where this finding fails \
+        the participants' patterns under the two laws came out alike.";
+    pub const COST_ORDER: &str = "the simulated participant is optimal with every window and has an exact model of the \
+        device; the 2 s window leaves at least as much freedom to place the co-contraction as the 1 s one (it averages over \
+        about one half-cycle of the movement, 2.1 s), so Integral 2s costs about what Integral 1s does, and either may come \
+        out lower (the study, too, found no difference between them, p > 0.309). Its Discussion ascribes Integral 2s's \
+        higher cost and fatigue to a delay too long to relate one's co-contraction to the perturbation's fall, a limit of \
+        learning the model does not have.";
     pub const COST_CONTROL: &str = "without perturbation the participant has no reason to co-contract; a session below \
         Control means its co-contraction was cheaper than moving the unperturbed wrist, which the model does not allow unless \
         fatigue differs.";
     pub const SLOPE: &str = "the simulated EMG spectrum only compresses with fatigue (conduction velocity falls with eq 8's V), \
-        so every simulated slope is negative, and larger fatigue makes it more negative. The study saw the median frequency \
-        rise and reads a higher slope as more fatigue, which its Discussion ascribes to recruiting more (and faster) motor \
-        units as low-level contractions fatigue; that recruitment is not modelled (no source gives its size for the wrist), \
-        so the simulated sign is the opposite and its fatigue measure is the most negative slope: see the next line.";
+        so fatigue can only lower the simulated median frequency: a fatiguing session's slope is negative, the more so the \
+        more it fatigues (Control's, with little fatigue, scatters about zero). The study saw the median frequency rise and \
+        reads a higher slope as more fatigue, which its Discussion ascribes to recruiting more (and faster) motor units as \
+        low-level contractions fatigue; that recruitment is not modelled (no source gives its size for the wrist), so the \
+        simulated sign is the opposite and its fatigue measure is the most negative slope: see the next line.";
     pub const SLOPE_MAGNITUDE: &str = "the isometric blocks are short (a 2 s hold: three 1 s Welch segments), so a median \
         frequency scatters by several hertz between blocks, more than eq 8's fatigue of a 20 % hold moves it in six blocks.";
-    pub const PF: &str = "perceived fatigue is mapped from eq 8's V at the end of the session, and V follows the activation the \
-        participant chose. The study ascribes Integral 2s's higher rating to its delay, too long to relate one's \
+    pub const PF: &str = "perceived fatigue is mapped from the highest eq 8 V of the session, and V follows the activation the \
+        participant chose; the MVT blocks' maximal efforts, the same in every session, give much of that peak, so the \
+        sessions differ by less than a rating's noise. The study ascribes Integral 2s's higher rating to its delay, too long to relate one's \
         co-contraction to the perturbation's fall; the optimal participant has an exact model of the device and no such \
         difficulty, so nothing in the model separates Integral 1s from 2s but the cost each law makes optimal.";
     pub const FIRST: &str = "the participant starts each session without co-contraction and closes half the gap to the \
@@ -625,7 +628,13 @@ fn findings(s: &Summary) -> Vec<Finding> {
             why_not: why::COST_CONTROL,
         },
         Finding {
-            paper: "Among the aided sessions metabolic cost is highest with Proportional, lowest with Integral 1s (Sec. 3.3; Proportional vs Integral 1s p < 0.006)",
+            paper: "Metabolic cost is lower with Integral 1s than with Proportional (Sec. 3.3, p < 0.006)",
+            simulated: format!("Proportional {:.3}, Integral 1s {:.3}", c(PROPORTIONAL), c(INTEGRAL_1S)),
+            holds: c(INTEGRAL_1S) < c(PROPORTIONAL),
+            why_not: why::COST_INTEGRAL_1S,
+        },
+        Finding {
+            paper: "Among the aided sessions metabolic cost is highest with Proportional and lowest with Integral 1s (Sec. 3.3, the means; Integral 2s differs from neither, p > 0.063, p > 0.309)",
             simulated: format!(
                 "Proportional {:.3}, Integral 1s {:.3}, Integral 2s {:.3}",
                 c(PROPORTIONAL),
@@ -635,7 +644,7 @@ fn findings(s: &Summary) -> Vec<Finding> {
             holds: c(PROPORTIONAL) > c(INTEGRAL_1S)
                 && c(PROPORTIONAL) > c(INTEGRAL_2S)
                 && c(INTEGRAL_1S) <= c(INTEGRAL_2S),
-            why_not: why::COST_INTEGRAL,
+            why_not: why::COST_ORDER,
         },
         Finding {
             paper: "The median-frequency slope of FCR (flexion) and ECR (extension) is highest in Baseline (Sec. 3.4)",

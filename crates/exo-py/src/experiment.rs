@@ -128,6 +128,31 @@ fn upper_limb(py: Python<'_>, out: PathBuf, threads: usize) -> PyResult<(PathBuf
     Ok((out.join("upper-limb"), outcome.files, outcome.report))
 }
 
+/// `stiffness(out, seed, participants, evaluations, threads, python)`: the stiffness-command
+/// study's five sessions on the simulated participants into `OUT/stiffness`, its statistics run
+/// by `python -m exo.stiffness_stats` (`python`: the interpreter, this one from Python);
+/// `(folder, files, report, statistics_ran)`.
+#[pyfunction]
+#[pyo3(signature = (out, seed, participants, evaluations, threads, python))]
+fn stiffness(
+    py: Python<'_>,
+    out: PathBuf,
+    seed: u64,
+    participants: usize,
+    evaluations: usize,
+    threads: usize,
+    python: Option<PathBuf>,
+) -> PyResult<(PathBuf, Vec<PathBuf>, String, bool)> {
+    let mut options = exo_experiment::StiffnessOptions::new(&out);
+    options.seed = seed;
+    options.participants = participants;
+    options.evaluations = evaluations;
+    options.threads = threads;
+    options.python = python;
+    let outcome = py.detach(|| exo_experiment::run_stiffness(&options)).map_err(value_error)?;
+    Ok((out.join("stiffness"), outcome.files, outcome.report, outcome.statistics))
+}
+
 /// `sweep_spec(population, seed, laws, w_r, motion, duration_s)`: the sweep's spec as JSON,
 /// checked (laws as `exo experiment sweep --laws` names them).
 #[pyfunction]
@@ -244,6 +269,7 @@ pub fn register(py: Python<'_>, parent: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, &m)?)?;
     m.add_function(wrap_pyfunction!(table1, &m)?)?;
     m.add_function(wrap_pyfunction!(upper_limb, &m)?)?;
+    m.add_function(wrap_pyfunction!(stiffness, &m)?)?;
     m.add_function(wrap_pyfunction!(sweep_spec, &m)?)?;
     m.add_function(wrap_pyfunction!(sweep_trials, &m)?)?;
     m.add_function(wrap_pyfunction!(sweep_calibrate, &m)?)?;

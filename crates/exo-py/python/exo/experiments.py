@@ -1,5 +1,6 @@
 """The papers' experiments from Python, as pandas DataFrames: the MFAC paper's (Table I; Sec. IV:
-Figs. 7, 9, 10) and the upper-limb paper's (Sec. 3: Tables 12-13, Figs. 12 and 14).
+Figs. 7, 9, 10), the upper-limb paper's (Sec. 3: Tables 12-13, Figs. 12 and 14) and the
+stiffness-command study's (Borzelli et al.: five sessions, Figs. 5 and 8-10).
 
 ``run(...)`` runs them with exo-experiment, the same code as ``exo experiment`` (the controller
 ``exo-controller`` deploys, lock-step, on the simulated subjects), into ``out`` (a temporary
@@ -12,7 +13,15 @@ folder if none is given), and reads its files back::
     squat.series[("s1", "mfac")]       # the 100 Hz series: tension, p, E, V-GPR, V-EMG, true V ...
     print(squat.report)                # the paper's values beside the simulation's
 
-``run("all")`` runs the five: ``table1`` (Table I: each subject's motions recorded, its GPR
+``run("stiffness")`` runs the stiffness-command study on its nine simulated participants
+(``exo_sim::wrist``): ``summary`` is ``tracking.csv`` (one row per participant, session and
+tracking block: task error, metabolic cost, co-contraction, perturbation scale), ``cycles`` is
+``isometric.csv`` (each isometric block's median frequencies), ``series["borg"]``,
+``series["mvt"]``, ``series["slopes"]`` and ``series["example"]`` (participant 1's Fig. 5 block
+of every session) the other tables, and ``statistics`` the Sec. 2.8 tests that
+``exo.stiffness_stats`` computed (with the ``stats`` extra; None without it).
+
+``run("all")`` runs the six: ``table1`` (Table I: each subject's motions recorded, its GPR
 fitted by ``exo-train``, the RMSE per motion and split; its ``summary`` is the table, and the
 models it leaves under ``OUT/table1/models`` serve S2 and S3 in the others), the three of
 Sec. IV (the periodic ones also have ``cycles``: per-cycle mean power, peak tension, V) and
@@ -28,7 +37,9 @@ setting raises ValueError naming it.
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +53,7 @@ if TYPE_CHECKING:
 __all__ = ["EXPERIMENTS", "ExperimentResult", "run"]
 
 #: The experiments ``run`` knows, in the paper's order.
-EXPERIMENTS = ("table1", "static-squat", "periodic-squat", "stairs", "upper-limb")
+EXPERIMENTS = ("table1", "static-squat", "periodic-squat", "stairs", "upper-limb", "stiffness")
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -59,11 +70,14 @@ class ExperimentResult:
     #: ``(subject, law)`` -> the trial's 100 Hz series, indexed by time ``t_s`` (s); ``law`` is
     #: ``none``, ``constant`` or ``mfac`` (the file's name; ``summary`` labels them ``15%``, ``MFAC``).
     #: For ``upper-limb``: ``(law, condition)``, law ``none``, ``pid`` or ``fuzzy``, condition 1-3.
-    series: Dict[Tuple[str, str], "pd.DataFrame"] = field(repr=False)
+    #: For ``stiffness``: ``"borg"``, ``"mvt"``, ``"slopes"``, ``"example"``.
+    series: Dict[Union[str, Tuple[str, Union[str, int]]], "pd.DataFrame"] = field(repr=False)
     #: ``report.md``: the paper's values beside the simulation's, with the reason of every gap.
     report: str = field(repr=False)
     #: Every file written (data, figures, report).
     files: List[Path] = field(repr=False)
+    #: ``stiffness``: ``statistics.json`` as a dict (None when the statistics did not run).
+    statistics: Optional[dict] = field(default=None, repr=False)
 
 
 def _exo_train() -> str:
@@ -84,6 +98,21 @@ def _read(name: str, folder: Path, files: List[Path], report: str) -> Experiment
     if name == "table1":
         table = pd.read_csv(folder / "table1.csv")
         return ExperimentResult(name, folder, table, pd.DataFrame(), {}, report, [Path(f) for f in files])
+    if name == "stiffness":
+        tables = {k: pd.read_csv(folder / f"{k}.csv") for k in ("borg", "mvt", "slopes")}
+        tables["example"] = pd.read_csv(folder / "example-p1.csv")
+        stats_path = folder / "statistics.json"
+        statistics = json.loads(stats_path.read_text()) if stats_path.is_file() else None
+        return ExperimentResult(
+            name,
+            folder,
+            pd.read_csv(folder / "tracking.csv"),
+            pd.read_csv(folder / "isometric.csv"),
+            tables,
+            report,
+            [Path(f) for f in files],
+            statistics,
+        )
     if name == "upper-limb":
         summary = pd.read_csv(folder / "summary.csv")
         trials = {
@@ -124,6 +153,8 @@ def run(
     periodic_s: Optional[float] = None,
     w_r: Optional[float] = None,
     progress: bool = False,
+    participants: int = 9,
+    evaluations: int = 150,
 ) -> Dict[str, ExperimentResult]:
     """Runs the named experiments (``"table1"``, ``"static-squat"``, ``"periodic-squat"``,
     ``"stairs"``, ``"upper-limb"``, a list of them, or ``"all"``) and returns their results by name.
@@ -135,7 +166,9 @@ def run(
     subject, its GPR model file and its C_F of eq 8 (as ``exo calibrate-cf`` gives it);
     ``stop_v``: the static squat's stop level of V-GPR; ``periodic_s``: the periodic trials'
     length (default: the motion's eight cycles); ``w_r``: MFAC's eq 26 weight (default: the
-    configuration's); ``progress``: print progress on stderr.
+    configuration's); ``progress``: print progress on stderr; ``participants`` and
+    ``evaluations``: for ``stiffness``, how many of the nine participants, and each one's
+    scorings of their internal model per repetition.
     """
     if isinstance(names, str):
         names = list(EXPERIMENTS) if names == "all" else [names]
@@ -160,7 +193,12 @@ def run(
         if "upper-limb" in names:
             d, files, report = _native.upper_limb(os.fspath(folder), int(threads))
             results["upper-limb"] = _read("upper-limb", Path(d), files, report)
-        rest = [n for n in names if n not in ("table1", "upper-limb")]
+        if "stiffness" in names:
+            d, files, report, _ = _native.stiffness(
+                os.fspath(folder), int(seed), int(participants), int(evaluations), int(threads), sys.executable
+            )
+            results["stiffness"] = _read("stiffness", Path(d), files, report)
+        rest = [n for n in names if n not in ("table1", "upper-limb", "stiffness")]
         if not rest:
             return results
         done = _native.run(

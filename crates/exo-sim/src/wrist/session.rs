@@ -74,7 +74,7 @@ impl SessionSettings {
             return Err(WristError::InvalidSetting {
                 name: "repetitions",
                 value: self.repetitions as f64,
-                expected: "in [2, 50] (a slope needs two isometric blocks... and more)",
+                expected: "in [2, 50] (the median-frequency slope needs at least three isometric blocks)",
             });
         }
         if !(self.tracking_s.is_finite() && (5.0..=600.0).contains(&self.tracking_s)) {
@@ -502,5 +502,43 @@ mod tests {
             assert_eq!(aided, ["Integral 1s", "Integral 2s", "Proportional"]);
         }
         assert!(seen.len() >= 4, "{seen:?}");
+    }
+
+    #[test]
+    fn a_short_session_runs_the_protocol_and_refuses_bad_settings() {
+        let p = crate::wrist::participant(2, 1);
+        let settings =
+            SessionSettings { repetitions: 2, tracking_s: 10.0, evaluations: 20, example_repetition: Some(2) };
+        let baseline = run_session(&p, StiffnessLaw::Baseline, 1, &settings, 9).unwrap();
+        let control = run_session(&p, StiffnessLaw::Control, 5, &settings, 9).unwrap();
+        for o in [&baseline, &control] {
+            assert_eq!((o.tracking.len(), o.isometric.len()), (2, 3));
+            // The study's sign: flexion torque negative, extension positive.
+            assert!(o.mvt_initial.0 < 0.0 && o.mvt_initial.1 > 0.0, "{:?}", o.mvt_initial);
+            let e = o.example.as_ref().unwrap();
+            assert_eq!(e.t.len(), 1000, "10 s at 100 Hz");
+            assert!(o.isometric.iter().all(|b| (40.0..200.0).contains(&b.flexion[0])));
+            assert!((0.0..=10.0).contains(&o.pf_final));
+        }
+        // Against the perturbation the participant co-contracts; without it they do not.
+        let co = |o: &SessionOutcome| o.tracking[1].mean_co_contraction;
+        assert!(co(&baseline) > co(&control) + 0.02, "{} vs {}", co(&baseline), co(&control));
+        assert_eq!(control.tracking[1].mean_scale, 0.0);
+        assert_eq!(baseline.tracking[1].mean_scale, 1.0);
+        // One seed, one session, bit for bit.
+        assert_eq!(run_session(&p, StiffnessLaw::Control, 5, &settings, 9).unwrap(), control);
+        for bad in [
+            SessionSettings { repetitions: 1, ..settings },
+            SessionSettings { tracking_s: f64::NAN, ..settings },
+            SessionSettings { evaluations: 0, ..settings },
+        ] {
+            assert!(matches!(
+                run_session(&p, StiffnessLaw::Baseline, 1, &bad, 9),
+                Err(WristError::InvalidSetting { .. })
+            ));
+        }
+        let mut weak = p.clone();
+        weak.max_extension_nm = -1.0;
+        assert!(run_session(&weak, StiffnessLaw::Baseline, 1, &settings, 9).is_err());
     }
 }
