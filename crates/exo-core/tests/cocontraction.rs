@@ -82,7 +82,7 @@ proptest! {
             if f.abs() <= MAX_RAW_EMG && e.abs() <= MAX_RAW_EMG {
                 finite += 1;
                 // Every tenth accepted sample pair gives a command.
-                prop_assert_eq!(out.is_some(), finite % 10 == 0);
+                prop_assert_eq!(out.is_some(), finite.is_multiple_of(10));
             } else {
                 prop_assert_eq!(out.map(|c| c.status), Some(SampleStatus::Rejected));
             }
