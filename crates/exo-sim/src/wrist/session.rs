@@ -426,9 +426,7 @@ fn tracking_block(
         Vec::with_capacity(n / 10),
         Vec::with_capacity(n / 10),
     );
-    let first = command(&rig.wrist, target, pattern, 0.0);
     rig.wrist.place(0.0, rig.wrist.activation);
-    let _ = first;
     let mut scale = chain.last().scale;
     let w = 2.0 * core::f64::consts::PI * PERTURBATION_HZ;
     for k in 0..n {
