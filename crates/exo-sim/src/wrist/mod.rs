@@ -429,7 +429,8 @@ mod tests {
         assert!((force_velocity(1e-9) - force_velocity(-1e-9)).abs() < 1e-6);
         assert_eq!(force_velocity(MAX_JOINT_SPEED), 0.0);
         assert!((force_velocity(-1e3) - 1.5).abs() < 1e-12);
-        assert!(force_length(0.0) == 1.0 && force_length(1.2) < 0.4);
+        assert_eq!(force_length(0.0), 1.0);
+        assert!((force_length(FORCE_LENGTH_WIDTH_RAD) - (-1.0f64).exp()).abs() < 1e-15);
     }
 
     #[test]
