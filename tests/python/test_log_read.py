@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -31,24 +29,11 @@ JOINTS = ["knee_sagittal", "knee_coronal", "ankle_flexion", "ankle_inversion", "
 IMUS = ["thigh", "calf", "rear_shoe", "front_shoe"]
 
 
-def controller_bin() -> Path:
-    """`exo-controller`: $EXO_CONTROLLER_BIN, else built with cargo (a no-op when up to date)."""
-    if os.environ.get("EXO_CONTROLLER_BIN"):
-        return Path(os.environ["EXO_CONTROLLER_BIN"])
-    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    if shutil.which("cargo"):
-        subprocess.run(["cargo", "build", "--quiet", "--bin", "exo-controller"], cwd=ROOT, check=True)
-    exe = target / "debug" / "exo-controller"
-    if not exe.exists():
-        pytest.fail(f"no exo-controller at {exe}: build it with `cargo build --bin exo-controller`")
-    return exe
-
-
 @pytest.fixture(scope="module")
-def controller_log(tmp_path_factory) -> Path:
+def controller_log(tmp_path_factory, exo_controller_bin: Path) -> Path:
     log = tmp_path_factory.mktemp("log-read") / "session.mcap"
     run = subprocess.run(
-        [str(controller_bin()), "--duration", "6", "--log", str(log)],
+        [str(exo_controller_bin), "--duration", "6", "--log", str(log)],
         capture_output=True,
         text=True,
         timeout=300,

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import shutil
 import math
 import signal
 import struct
@@ -45,31 +43,6 @@ CHANNELS = {**TICK_CHANNELS, "/exo/events": "exo.Event", "/exo/log": "exo.LogSta
 JOINTS = ["knee_sagittal", "knee_coronal", "ankle_flexion", "ankle_inversion", "mtp"]
 TICK_NS = 10_000_000
 DEMO_SECONDS = 3
-
-
-def cargo_bin(name: str, env_var: str) -> Path:
-    """Binary `name`: ${env_var}, else built with cargo (a no-op when up to date)."""
-    if os.environ.get(env_var):
-        return Path(os.environ[env_var])
-    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    exe = target / "debug" / name
-    if shutil.which("cargo"):
-        subprocess.run(["cargo", "build", "--quiet", "--bin", name], cwd=ROOT, check=True)
-    if not exe.exists():
-        pytest.fail(f"no {name} binary at {exe}: build it with `cargo build --bin {name}` or set {env_var}")
-    return exe
-
-
-@pytest.fixture(scope="session")
-def exo_bin() -> Path:
-    """The `exo` binary: $EXO_BIN, else built with cargo."""
-    return cargo_bin("exo", "EXO_BIN")
-
-
-@pytest.fixture(scope="session")
-def exo_controller_bin() -> Path:
-    """The `exo-controller` binary: $EXO_CONTROLLER_BIN, else built with cargo."""
-    return cargo_bin("exo-controller", "EXO_CONTROLLER_BIN")
 
 
 def exo(exo_bin: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:

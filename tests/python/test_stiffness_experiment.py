@@ -10,8 +10,6 @@ fatigue); and the Sec. 2.7 slopes of `slopes.csv` are numpy's least-squares slop
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -23,25 +21,11 @@ from scipy import stats
 
 ROOT = Path(__file__).resolve().parents[2]
 
-
-def exo_bin() -> Path:
-    """`exo`: $EXO_BIN, else built with cargo (a no-op when up to date)."""
-    if os.environ.get("EXO_BIN"):
-        return Path(os.environ["EXO_BIN"])
-    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    if shutil.which("cargo"):
-        subprocess.run(["cargo", "build", "--quiet", "--bin", "exo"], cwd=ROOT, check=True)
-    exe = target / "debug" / "exo"
-    if not exe.exists():
-        pytest.fail(f"no exo at {exe}: build it with `cargo build --bin exo`")
-    return exe
-
-
 @pytest.fixture(scope="module")
-def study(tmp_path_factory) -> Path:
+def study(tmp_path_factory, exo_bin: Path) -> Path:
     out = tmp_path_factory.mktemp("stiffness")
     run = subprocess.run(
-        [str(exo_bin()), "experiment", "stiffness", "--out", str(out), "--evaluations", "20", "--python", sys.executable],
+        [str(exo_bin), "experiment", "stiffness", "--out", str(out), "--evaluations", "20", "--python", sys.executable],
         capture_output=True,
         text=True,
         timeout=900,

@@ -75,7 +75,8 @@ pub struct Panel {
     pub bars: Option<Bars>,
     /// Y range; `None`: from the data.
     pub y_range: Option<(f64, f64)>,
-    /// Put the legend in the upper right instead of the lower right (where the data are low).
+    /// Lines: the legend in the upper right instead of the lower right (where the data are
+    /// low). Bars: in the upper left instead of the upper right.
     pub legend_up: bool,
 }
 
@@ -315,7 +316,7 @@ fn draw_bars<DB: DrawingBackend>(
         .label_font(("sans-serif", 11))
         .background_style(WHITE.mix(0.85))
         .border_style(RGBColor(200, 200, 200))
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(if panel.legend_up { SeriesLabelPosition::UpperLeft } else { SeriesLabelPosition::UpperRight })
         .draw()?;
     Ok(())
 }

@@ -476,7 +476,7 @@ fn per_repetition_figure(sessions: &[SessionOutcome], summary: &Summary, measure
                 ("std".into(), 5, stats.iter().map(|s| s.1).collect()),
             ],
         }),
-        legend_up: true,
+        legend_up: false,
         ..Panel::default()
     };
     let fig = if measure == Measure::TaskError { "Fig. 8" } else { "Fig. 9" };
@@ -507,7 +507,7 @@ fn fig10(sessions: &[SessionOutcome], summary: &Summary) -> Figure {
         x_label: "session".into(),
         y_label: y.into(),
         bars: Some(Bars { categories: categories.clone(), series }),
-        legend_up: true,
+        legend_up: false,
         ..Panel::default()
     };
     let means = |x: &[(f64, f64); 5]| x.iter().map(|s| s.0).collect::<Vec<f64>>();
