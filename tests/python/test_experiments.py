@@ -106,7 +106,7 @@ def test_without_out_the_frames_outlive_the_temporary_folder():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(names="squats"), "experiment must be table1, static-squat, periodic-squat, stairs, upper-limb or all, got 'squats'"),
+        (dict(names="squats"), "experiment must be table1, static-squat, periodic-squat, stairs, upper-limb, stiffness or all, got 'squats'"),
         (dict(names="static-squat", subjects=["s9"]), "subject must be s1, s2, s3, got 's9'"),
         (dict(names="static-squat", stop_v=1.5), "stop_v must be in (0, 1), got '1.5'"),
         (dict(names="static-squat", w_r=float("nan")), "w_r must be within [0, 1], got 'NaN'"),
