@@ -583,10 +583,11 @@ mod why {
     pub const SLOPE_MAGNITUDE: &str = "the isometric blocks are short (a 2 s hold: three 1 s Welch segments), so a median \
         frequency scatters by several hertz between blocks, more than eq 8's fatigue of a 20 % hold moves it in six blocks.";
     pub const PF: &str = "perceived fatigue is mapped from the highest eq 8 V of the session, and V follows the activation the \
-        participant chose; the MVT blocks' maximal efforts, the same in every session, give much of that peak, so the \
-        sessions differ by less than a rating's noise. The study ascribes Integral 2s's higher rating to its delay, too long to relate one's \
-        co-contraction to the perturbation's fall; the optimal participant has an exact model of the device and no such \
-        difficulty, so nothing in the model separates Integral 1s from 2s but the cost each law makes optimal.";
+        participant chose: the peak follows the level of co-contraction, which the optimal participant keeps lowest under \
+        Proportional, while the metabolic cost also follows where in the cycle the co-contraction falls (the MVT blocks' \
+        maximal efforts, the same in every session, set a floor under every rating). The study ascribes Integral 2s's \
+        higher rating to its delay, too long to relate one's co-contraction to the perturbation's fall; the optimal \
+        participant has an exact model of the device and no such difficulty.";
     pub const FIRST: &str = "the participant starts each session without co-contraction and closes half the gap to the \
         optimum per repetition; a first block as good as the rest means the optimum co-contraction is near zero.";
 }
