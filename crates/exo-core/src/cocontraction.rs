@@ -15,7 +15,8 @@
 //! Every law is allocation-free after construction, O(1) per sample and bounded for any input:
 //! the scale is always in [0, 1]. A non-finite co-contraction is refused
 //! ([`SampleStatus::Rejected`]): it does not enter the window and the scale holds its last
-//! value (at start, the Baseline's 1: no aid is what the device gives before it has a reading).
+//! value (at start the reference scale: 1, no aid, what the device gives before it has a
+//! reading; 0 for Control).
 //! A co-contraction beyond +-[`MAX_CO_CONTRACTION`] (4096 times the maximum voluntary one: a
 //! sensor fault, not a muscle) enters the window clamped ([`SampleStatus::Clamped`]).
 //!
@@ -31,11 +32,14 @@
 //!
 //! The same laws command exo's knee exoskeleton from two EMG channels of the knee's antagonists
 //! (vastus lateralis and biceps femoris, their envelopes resampled to the 100 Hz control tick):
-//! [`CoContraction::of`] each tick, [`CommandStrategy::step`] on it, and the scale multiplies the
-//! assistance above pretension, `F_ref = F_min + scale (F_law - F_min)`, inside the force limits
-//! the controller already enforces. With the study's sign, a co-contracting wearer, who stiffens
-//! the knee unaided, is given less. Which sign a device wants is a design choice the study
-//! leaves open; `1 - scale` is the other one.
+//! [`CoContraction::of`] each tick, [`CommandStrategy::step`] on it. In the study the device's
+//! aid is what it takes away from the perturbation, `1 - scale`, which grows with the wearer's
+//! co-contraction: the device rewards stiffening. On the knee the same law gives either sign,
+//! inside the force limits the controller already enforces: `F_ref = F_min + (1 - scale)
+//! (F_law - F_min)` is the study's (the device assists as the wearer stiffens the knee), and
+//! `F_min + scale (F_law - F_min)` assists a relaxed wearer and withdraws as they co-contract
+//! (assistance scaled by `max(0, 1 - c / c_th)`). Which one a knee device wants is a design
+//! choice the study does not test.
 
 use crate::signal::stiffness::OnlineStudyEnvelope;
 use crate::signal::{MvcNormalization, SignalError};
@@ -415,8 +419,8 @@ pub struct EmgCommandChain {
 
 impl EmgCommandChain {
     /// Raw EMG at `fs` (a multiple of 100 Hz), the channels' normalisation `pair` (rest and
-    /// maximum co-contraction of each envelope, measured through the same online chain), and
-    /// the law, which runs at the envelope's 100 Hz.
+    /// maximum co-contraction of each envelope, best measured through this same online chain),
+    /// and the law, which runs at the envelope's 100 Hz.
     pub fn new(
         fs: f64,
         pair: CoContraction,

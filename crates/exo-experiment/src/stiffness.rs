@@ -333,7 +333,7 @@ pub struct Summary {
     pub pf_initial: [(f64, f64); 5],
     /// See `pf_initial`.
     pub pf_final: [(f64, f64); 5],
-    /// Mean task error of the first repetition and of the others, every session.
+    /// Mean task error of Baseline's first repetition and of its others (Fig. 4).
     pub first_vs_rest_error: (f64, f64),
 }
 
@@ -360,7 +360,8 @@ impl Summary {
             s.slope_ecr[k] = mean_std(&sl.iter().map(|x| x.ecr).collect::<Vec<_>>());
             s.pf_initial[k] = mean_std(&mine.iter().map(|o| o.pf_initial).collect::<Vec<_>>());
             s.pf_final[k] = mean_std(&mine.iter().map(|o| o.pf_final).collect::<Vec<_>>());
-            for o in &mine {
+            // Fig. 4 is the Baseline's (the first session, the familiarisation).
+            for o in mine.iter().filter(|o| o.law == StiffnessLaw::Baseline) {
                 if let Some(r) = o.tracking.first() {
                     first.push(r.task_error_deg);
                 }
@@ -555,41 +556,39 @@ const CONTROL: usize = 4;
 /// Why the simulation differs where a finding does not hold: what the model does there.
 mod why {
     pub const TASK_ERROR: &str = "every aided law lowers the perturbation by the participant's co-contraction, so an aided \
-        participant who co-contracts at all meets a smaller perturbation than in Baseline; where this fails the participant \
-        chose so little co-contraction that the scale stayed near 1.";
+        participant who co-contracts at all meets a smaller perturbation than in Baseline; compare the sessions' perturbation \
+        scale and co-contraction in the table below.";
     pub const COST_BASELINE: &str = "the Baseline participant co-contracts to stiffen the wrist against the full perturbation; \
-        if another session costs more, its participant traded effort for a lower error than in Baseline (the cost J weighs \
-        both).";
-    pub const COST_INTEGRAL_1S: &str = "the simulated participant is optimal for every law, and under the Integral laws \
-        finds patterns that cost less for the same error: with about the same mean co-contraction, they place it differently \
-        in the movement's cycle (the pattern's coefficients are in `tracking.csv`), where it adds less to the moving \
-        muscle's drive (co-contraction c on a movement drive r costs (r + c)^2 - r^2 = 2rc + c^2). Where this finding fails \
-        the participants' patterns under the two laws came out alike.";
-    pub const COST_ORDER: &str = "the simulated participant is optimal with every window and has an exact model of the \
-        device; the 2 s window leaves at least as much freedom to place the co-contraction as the 1 s one (it averages over \
-        about one half-cycle of the movement, 2.1 s), so Integral 2s costs about what Integral 1s does, and either may come \
-        out lower (the study, too, found no difference between them, p > 0.309). Its Discussion ascribes Integral 2s's \
-        higher cost and fatigue to a delay too long to relate one's co-contraction to the perturbation's fall, a limit of \
-        learning the model does not have.";
+        a session that costs more had its participant trade effort for a lower error than in Baseline (the cost J weighs \
+        both): compare its task error and co-contraction below.";
+    pub const COST_INTEGRAL_1S: &str = "the simulated participant is optimal for every law; under an Integral law a pattern \
+        can place its co-contraction where it adds least to the moving muscle's drive (co-contraction c on a movement drive r \
+        costs (r + c)^2 - r^2 = 2rc + c^2) and still lower the perturbation throughout the window. When the two laws' \
+        patterns (their coefficients are in `tracking.csv`) come out alike, so do their costs. The internal model also \
+        lacks the EMG envelope's noise, which Proportional passes on to the perturbation and the windows average.";
+    pub const COST_ORDER: &str = "the simulated participant is optimal with every window; the 2 s window leaves at least as \
+        much freedom to place the co-contraction as the 1 s one (it averages over about one half-cycle of the movement, \
+        2.1 s), so Integral 2s may cost as little as Integral 1s or less (the study, too, found no difference between them, \
+        p > 0.309). Its Discussion ascribes Integral 2s's higher cost and fatigue to a delay too long to relate one's \
+        co-contraction to the perturbation's fall, a limit of learning the model does not have.";
     pub const COST_CONTROL: &str = "without perturbation the participant has no reason to co-contract; a session below \
-        Control means its co-contraction was cheaper than moving the unperturbed wrist, which the model does not allow unless \
-        fatigue differs.";
+        Control had to come from a movement cheaper than Control's, through fatigue or that day's strength (which varies \
+        by 5 %).";
     pub const SLOPE: &str = "the simulated EMG spectrum only compresses with fatigue (conduction velocity falls with eq 8's V), \
         so fatigue can only lower the simulated median frequency: a fatiguing session's slope is negative, the more so the \
-        more it fatigues (Control's, with little fatigue, scatters about zero). The study saw the median frequency rise and \
-        reads a higher slope as more fatigue, which its Discussion ascribes to recruiting more (and faster) motor units as \
+        more it fatigues, and this finding cannot hold by construction. The study saw the median frequency rise and reads \
+        a higher slope as more fatigue, which its Discussion ascribes to recruiting more (and faster) motor units as \
         low-level contractions fatigue; that recruitment is not modelled (no source gives its size for the wrist), so the \
-        simulated sign is the opposite and its fatigue measure is the most negative slope: see the next line.";
+        simulated fatigue measure is the most negative slope: see the next line.";
     pub const SLOPE_MAGNITUDE: &str = "the isometric blocks are short (a 2 s hold: three 1 s Welch segments), so a median \
-        frequency scatters by several hertz between blocks, more than eq 8's fatigue of a 20 % hold moves it in six blocks.";
-    pub const PF: &str = "perceived fatigue is mapped from the highest eq 8 V of the session, and V follows the activation the \
-        participant chose: the peak follows the level of co-contraction, which the optimal participant keeps lowest under \
-        Proportional, while the metabolic cost also follows where in the cycle the co-contraction falls (the MVT blocks' \
-        maximal efforts, the same in every session, set a floor under every rating). The study ascribes Integral 2s's \
-        higher rating to its delay, too long to relate one's co-contraction to the perturbation's fall; the optimal \
-        participant has an exact model of the device and no such difficulty.";
-    pub const FIRST: &str = "the participant starts each session without co-contraction and closes half the gap to the \
-        optimum per repetition; a first block as good as the rest means the optimum co-contraction is near zero.";
+        frequency scatters by several hertz between blocks, of the order of what eq 8's fatigue moves it in six blocks.";
+    pub const PF: &str = "perceived fatigue is mapped from the highest eq 8 V of the session, so it follows the activation the \
+        participant chose, most of all the level of co-contraction (compare the co-contraction column), while the metabolic \
+        cost also follows where in the cycle the co-contraction falls; the MVT blocks' maximal efforts, the same in every \
+        session, set a floor under every rating. The study ascribes Integral 2s's higher rating to its delay, too long to \
+        relate one's co-contraction to the perturbation's fall, a limit of learning the model does not have.";
+    pub const FIRST: &str = "the participant starts each session without co-contraction and uses half of the optimum in the \
+        first repetition; a first block as good as the rest means the optimum co-contraction is near zero.";
 }
 
 fn findings(s: &Summary) -> Vec<Finding> {
@@ -670,7 +669,7 @@ fn findings(s: &Summary) -> Vec<Finding> {
         Finding {
             paper: "The first repetition's task error is higher than the later ones' (Fig. 4, Baseline; the reason it is excluded)",
             simulated: format!(
-                "first {:.3} deg, later {:.3} deg (every session)",
+                "first {:.3} deg, later {:.3} deg (Baseline)",
                 s.first_vs_rest_error.0, s.first_vs_rest_error.1
             ),
             holds: s.first_vs_rest_error.0 > s.first_vs_rest_error.1,

@@ -44,9 +44,9 @@
 //!
 //! An optimal-control participant: each repetition they choose a co-contraction pattern over the
 //! target's cycle that minimises tracking error plus effort, under the command law in force,
-//! with an internal model of their wrist and of the device; between repetitions they move half
-//! way from the pattern they used to the new optimum (the study's first repetition is their
-//! familiarisation). The orderings of the study are not in the model: they come (or not) from the
+//! with an internal model of their wrist and of the device (without its EMG's noise); before each
+//! repetition they move half way from the pattern they used (none at first) to the new optimum,
+//! so the first repetition, the study's familiarisation, uses half of it. The orderings of the study are not in the model: they come (or not) from the
 //! optimisation under each law.
 //!
 //! # The protocol ([`session`])
@@ -197,6 +197,16 @@ impl Participant {
             if !(value.is_finite() && (1.0..=1e5).contains(&value)) {
                 return Err(WristError::InvalidSetting { name, value, expected: "in [1, 100000] uV" });
             }
+        }
+        // Semi-implicit Euler at DT is stable for w_n DT < 2; keep the stiffest joint (every
+        // muscle at full torque) far inside it, w_n DT <= 0.5.
+        let stiffest = self.stiffness_per_torque * (self.max_flexion_nm + self.max_extension_nm) * 1.5;
+        if (stiffest + self.passive_stiffness) * DT * DT / self.inertia > 0.25 {
+            return Err(WristError::InvalidSetting {
+                name: "inertia",
+                value: self.inertia,
+                expected: "large enough for the stiffest joint at the 1 ms step (w_n DT <= 0.5)",
+            });
         }
         let (lo, hi) = self.emg_band_hz;
         if !(lo.is_finite() && hi.is_finite() && 5.0 <= lo && lo * 1.5 <= hi && hi <= 400.0) {

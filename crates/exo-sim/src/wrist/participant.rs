@@ -10,8 +10,9 @@
 //!
 //! **Co-contracting.** On top, a torque-neutral co-contraction: both muscles add the torque
 //! `c a_mcc g_min`, `g_min` the weaker muscle's torque per unit drive, so the weaker one gets
-//! `c a_mcc` more drive and the device, which normalises each channel to the maximum voluntary
-//! co-contraction `a_mcc`, reads about `c`. The pattern `c(phi)` over the target's phase `phi`
+//! `c a_mcc` more drive and the stronger the drive of the same torque; the device, which
+//! normalises each channel to the torque-balanced maximum voluntary co-contraction (the weaker
+//! muscle at `a_mcc`), reads about `c` on both (exactly at the neutral angle and rested). The pattern `c(phi)` over the target's phase `phi`
 //! is a truncated Fourier series ([`Pattern`]: a mean and the first two harmonics, the second
 //! being the one of the movement's effort, which peaks at both ends of the range).
 //!
@@ -24,11 +25,14 @@
 //! (tracking error plus effort, the drive's squares being the study's metabolic cost, Sec. 2.5;
 //! `w` the participant's effort weight) by Nelder-Mead on their internal model: the wrist in its
 //! present fatigue with the device's law and the same EMG envelope (a 5 Hz low-pass of each
-//! activation), over one target cycle after a 2.2 s warm-up that fills the longest window. The
-//! model is the simulation itself without the EMG noise: the participant is assumed to know
-//! their wrist and, after practice, the device. Then they move half way from the pattern they
-//! used to that optimum ([`Learner`]; the first repetition starts from no co-contraction, the
-//! familiarisation the study saw in its first repetition and excluded).
+//! activation, each normalised as the device's), over one target cycle after a 2.2 s warm-up
+//! that fills the longest window. The model is the simulation itself without the EMG's noise:
+//! the participant is assumed to know their wrist and, after practice, the device's law, but
+//! not the noise of its EMG envelope, which the device's Proportional law passes on and the
+//! Integral laws average (part of any difference between them may be that). Before each
+//! repetition they move half way from the pattern they used to that optimum ([`Learner`]: from
+//! no co-contraction, so the first repetition uses half the optimum, the familiarisation the
+//! study saw in its first repetition and excluded).
 
 use exo_core::cocontraction::{CommandStrategy, PAPER_THRESHOLD, StiffnessLaw};
 use exo_core::signal::stiffness::STUDY_ENVELOPE_HZ;
@@ -142,6 +146,7 @@ pub struct InternalModel {
     amplitude: f64,
     target: Target,
     envelope: SosFilter,
+    mvcc_drive: [f64; 2],
 }
 
 /// Warm-up before the scored cycle, s (fills the 2 s window).
@@ -151,12 +156,21 @@ const WARM_UP_S: f64 = 2.2;
 const MODEL_START_S: f64 = 2.5;
 
 impl InternalModel {
-    /// The model of `wrist` (cloned, its noise kept with a fixed seed: common random numbers for
-    /// every pattern scored) under `law` and a perturbation of `amplitude` N m.
-    pub fn new(wrist: &Wrist, law: StiffnessLaw, amplitude: f64) -> Result<Self, WristError> {
+    /// The model of `wrist` (cloned, with its motor noise's generator: the same draw for every
+    /// pattern scored, common random numbers) under `law` and a perturbation of `amplitude`
+    /// N m, the device normalising each channel to the drives `mvcc_drive` (FCR, ECR) of the
+    /// maximum voluntary co-contraction.
+    pub fn new(wrist: &Wrist, law: StiffnessLaw, amplitude: f64, mvcc_drive: [f64; 2]) -> Result<Self, WristError> {
+        if !mvcc_drive.iter().all(|d| d.is_finite() && *d > 0.0) {
+            return Err(WristError::InvalidSetting {
+                name: "mvcc_drive",
+                value: mvcc_drive[0].min(mvcc_drive[1]),
+                expected: "finite and > 0",
+            });
+        }
         let envelope = SosFilter::new(&butter(2, Band::LowPass(STUDY_ENVELOPE_HZ), Some(1.0 / DT))?);
         let target = Target::of(wrist.participant());
-        Ok(Self { wrist: wrist.clone(), law, amplitude, target, envelope })
+        Ok(Self { wrist: wrist.clone(), law, amplitude, target, envelope, mvcc_drive })
     }
 
     /// Scores `pattern`.
@@ -174,7 +188,8 @@ impl InternalModel {
         let warm = (WARM_UP_S / DT).round() as usize;
         let scored = (1.0 / (self.target.frequency * DT)).round() as usize;
         let (mut err2, mut effort) = (0.0, 0.0);
-        let mut scale = law.step(first.flexor.min(first.extensor) / p.max_co_contraction).scale;
+        let [n_f, n_e] = self.mvcc_drive;
+        let mut scale = law.step((first.flexor / n_f).min(first.extensor / n_e)).scale;
         let w = 2.0 * core::f64::consts::PI * PERTURBATION_HZ;
         for k in 0..warm + scored {
             let t = t0 + k as f64 * DT;
@@ -183,7 +198,7 @@ impl InternalModel {
             wrist.step(&c, motor, false);
             let (f, e) = (env_f.step(wrist.activation[0])?, env_e.step(wrist.activation[1])?);
             if k % 10 == 9 {
-                scale = law.step(f.min(e) / p.max_co_contraction).scale;
+                scale = law.step((f / n_f).min(e / n_e)).scale;
             }
             if k >= warm {
                 let e_deg = (wrist.theta - c.theta).to_degrees();
@@ -319,8 +334,10 @@ mod tests {
         let p = draw(3, 0);
         let wrist = Wrist::new(&p, 11).unwrap();
         let amplitude = 0.1 * p.mean_max_torque();
-        let baseline = InternalModel::new(&wrist, StiffnessLaw::Baseline, amplitude).unwrap();
-        let control = InternalModel::new(&wrist, StiffnessLaw::Control, amplitude).unwrap();
+        let drive = [0.5, 0.5];
+        let baseline = InternalModel::new(&wrist, StiffnessLaw::Baseline, amplitude, drive).unwrap();
+        let control = InternalModel::new(&wrist, StiffnessLaw::Control, amplitude, drive).unwrap();
+        assert!(InternalModel::new(&wrist, StiffnessLaw::Control, amplitude, [0.0, 0.5]).is_err());
         let (pb, sb) = baseline.optimise(Pattern::NONE, 120).unwrap();
         let (pc, _) = control.optimise(Pattern::NONE, 120).unwrap();
         assert!(pb.0[0] > pc.0[0] + 0.05, "baseline {pb:?} control {pc:?}");

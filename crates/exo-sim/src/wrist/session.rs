@@ -1,8 +1,11 @@
 //! One session of the stiffness study's protocol (Sec. 2.3, Fig. 1F) on a simulated participant.
 //!
-//! 1. Rest (4 s relaxed) and maximum voluntary co-contraction (4 s at the participant's
-//!    `a_mcc`): each channel's rest and maximum levels of the 100 Hz envelope, the EMG
-//!    normalisation of the session.
+//! 1. Rest (4 s relaxed) and maximum voluntary co-contraction (4 s, torque-balanced as the
+//!    study's, which holds the cursor at 0 deg: the weaker muscle at the participant's `a_mcc`,
+//!    the stronger at the drive giving the same torque): each channel's rest and maximum levels
+//!    of the 100 Hz envelope, the EMG normalisation of the session; measured on the study's
+//!    offline envelope for the offline measures, and through the device's online chain for the
+//!    device.
 //! 2. `MVT_i`: twice a 10 s flexion block against the bar, 5 s rest, a 10 s extension block,
 //!    5 s rest; the participant ramps up over 0.5 s and holds maximal drive 3 s of each block
 //!    (ours: the maximal effort an MVC protocol asks, not 10 s of it). `MVT` is the peak torque.
@@ -248,6 +251,19 @@ fn envelope_level(raw: &[f64]) -> Result<f64, WristError> {
     Ok(inner.iter().sum::<f64>() / inner.len().max(1) as f64)
 }
 
+/// The mean of a recording's envelope through the device's online chain, after its first 0.5 s.
+fn online_level(raw: &[f64]) -> Result<f64, WristError> {
+    let mut chain = exo_core::signal::stiffness::OnlineStudyEnvelope::new(1.0 / DT)?;
+    let mut env = Vec::with_capacity(raw.len() / 10);
+    for x in raw {
+        if let Some(e) = chain.step(*x)? {
+            env.push(e);
+        }
+    }
+    let inner = &env[50.min(env.len() / 2)..];
+    Ok(inner.iter().sum::<f64>() / inner.len().max(1) as f64)
+}
+
 /// Runs one session of `participant` under `law` on `day`.
 pub fn run_session(
     participant: &Participant,
@@ -279,10 +295,17 @@ pub fn run_session(
     // 1. Normalisation.
     let rest = rig.hold(0.0, 4.0, |_| [0.0, 0.0])?;
     let a = p.max_co_contraction;
-    let mvcc = rig.hold(0.0, 4.0, move |_| [a, a])?;
+    let g_min = p.max_flexion_nm.min(p.max_extension_nm);
+    let mvcc_drive = [a * g_min / p.max_flexion_nm, a * g_min / p.max_extension_nm];
+    let mvcc = rig.hold(0.0, 4.0, move |_| mvcc_drive)?;
     let (rest_f, rest_e) = (envelope_level(&rest.raw[0])?, envelope_level(&rest.raw[1])?);
     let (mvcc_f, mvcc_e) = (envelope_level(&mvcc.raw[0])?, envelope_level(&mvcc.raw[1])?);
-    let pair = CoContraction::new(rest_f, mvcc_f, rest_e, mvcc_e)?;
+    let pair = CoContraction::new(
+        online_level(&rest.raw[0])?,
+        online_level(&mvcc.raw[0])?,
+        online_level(&rest.raw[1])?,
+        online_level(&mvcc.raw[1])?,
+    )?;
     let rest_of = |_| [0.0, 0.0];
 
     // 2-3. MVT_i, PF_i.
@@ -303,7 +326,7 @@ pub fn run_session(
             break;
         }
         rig.hold(0.0, 2.0, rest_of)?;
-        let model = InternalModel::new(&rig.wrist, law, amplitude)?;
+        let model = InternalModel::new(&rig.wrist, law, amplitude, mvcc_drive)?;
         optimum = model.optimise(optimum, settings.evaluations)?.0;
         learner.learn(&optimum);
         let keep = settings.example_repetition == Some(block);
