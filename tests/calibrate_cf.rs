@@ -4,14 +4,12 @@
 //! squat: with that C_F the estimated fatigue index V (eq 8 driven by the GPR's estimate E) must
 //! reach 0.8 within 5 % of the time the subject's true V does.
 //!
-//! That check fails at seed 0 for S1 with the bundled model (V-GPR 8 % after the true V), and
-//! over seeds it holds for about two thirds of the (seed, subject) pairs: the GPR's estimate of
-//! the held squat's activation carries the activation fluctuation n(t) of the few squat
-//! bottoms in its training data (`scripts/eq10_seeds.sh` measures it over seeds, with each
-//! subject's own model). So it is an ignored test, run by `scripts/calibrate_cf_all.sh` with S2's
-//! and S3's models (trained by the Python `exo-train`; `EXO_CF_MODEL_S2`, `EXO_CF_MODEL_S3` name
-//! the files). What eq 10 itself promises runs here: the C_F of each level agree, and V driven
-//! by the subject's normalised EMG (V-EMG) with that C_F reaches 0.8 within 2 % of the true V.
+//! S1's check runs here with the bundled model. S2's and S3's need their own models (trained by
+//! the Python `exo-train`; `EXO_CF_MODEL_S2`, `EXO_CF_MODEL_S3` name the files), so they are
+//! ignored tests, run by `scripts/calibrate_cf_all.sh`; `scripts/eq10_seeds.sh` measures the
+//! check over seeds, each subject with its own model. What eq 10 itself promises runs here too:
+//! the C_F of each level agree, and V driven by the subject's normalised EMG (V-EMG) with that
+//! C_F reaches 0.8 within 2 % of the true V.
 //! The bad-input tests check that a broken recording is refused with the file, the line and
 //! the value.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -124,7 +122,6 @@ fn check_subject(subject: &str, model: &Path) {
 }
 
 #[test]
-#[ignore = "fails at seed 0 (V-GPR reaches 0.8 8 % after S1's true V, the GPR's error at the held squat): run by scripts/calibrate_cf_all.sh; scripts/eq10_seeds.sh measures it over seeds"]
 fn s1_calibrated_c_f_tracks_the_true_fatigue() {
     check_subject("s1", &repo().join("models/s1-default.gpr.json"));
 }

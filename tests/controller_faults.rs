@@ -109,8 +109,12 @@ fn an_emergency_stop_command_disables_the_motor_at_once() {
     assert_eq!(after[0].r.supervisor, SupervisorCode::Stopped as u8, "on the next tick");
     assert!(after.iter().all(|k| !k.motor));
     assert_ne!(after[0].r.faults & fault::EMERGENCY_STOP, 0);
-    // The drive is off: the cable goes slack.
-    assert!(ctl.sim().truth().actuator.tension < 5.0, "tension {}", ctl.sim().truth().actuator.tension);
+    // The drive is off: the cable goes slack. While the knee still flexes (the squat's descent
+    // ends near 4.9 s) it drags the free drum through its friction, a few newtons with stick-slip;
+    // once the squat is held, the tension falls to under half the pretension.
+    let held = run_until(&mut ctl, 5.5);
+    assert!(held.iter().all(|k| !k.motor));
+    assert!(ctl.sim().truth().actuator.tension < 2.5, "tension {}", ctl.sim().truth().actuator.tension);
 }
 
 #[test]

@@ -36,20 +36,22 @@ pub const EXPLAIN_ABOVE: f64 = 0.25;
 /// that bound.
 pub mod notes {
     /// Table I's RMSEs.
-    pub const TABLE_I: &str = "the simulated EMG has one source of error a GPR on (torque, angle) cannot learn: the \
-        activation's own fluctuation n(t) (`Physiology::activation_noise`, 0.03 / 0.045 / 0.025 for S1 / S2 / S3, a 1 s \
-        correlation) under the 1 Hz envelope, and the RMSE sits near it, in the paper's order of the subjects (S2 highest, \
-        S3 lowest). Real surface EMG also carries what the simulator does not model and the paper names for M4: skin \
+    pub const TABLE_I: &str = "the simulated EMG has two sources of error a GPR on (torque, angle) cannot learn: the \
+        activation's own slow fluctuation n(t) (signal-dependent, `Physiology::activation_fluctuation_cv`: 2.5 / 3.5 / 2 % \
+        of the activation for S1 / S2 / S3 with a 1 s correlation, the quadriceps' force steadiness carried through the \
+        EMG-force exponent, sources in `exo_sim::subject`) and the random amplitude of the EMG itself under the 1 Hz \
+        envelope. Real surface EMG also carries what the simulator does not model and the paper names for M4: skin \
         movement artefacts near the electrode, sensitivity to contraction speed beyond the force-velocity term, electrode \
-        shift and crosstalk; so the simulation's RMSEs are lower and its test RMSE exceeds the training one by less. The \
-        noise levels were not raised to match: there is no source for the real ones.";
+        shift and crosstalk; so the simulation's RMSEs are lower, by a factor of about 2-5, and its test RMSE exceeds the \
+        training one by less. The noise was not raised to match: there is no source for the size of those artefacts.";
     /// The static squat's time to V = 0.8.
     pub const STATIC_SQUAT_TIME: &str = "the unassisted time is set by C_F, which eq 10 (`exo calibrate-cf`) calibrates for this \
         (subject, GPR model) pair; the assisted times then follow from how far assistance lowers the GPR's activation estimate, \
         which the simulated subject's EMG-force map decides. Compare the true-V column: where V-GPR and true V agree, the gap is \
         the simulated subject's, not the estimator's. V-EMG follows the true V within about 1 %; V-GPR differs from it by \
         the GPR's error at the held squat, which its training data see only at a few squat bottoms, where the activation's \
-        fluctuation n(t) has few independent samples: from -10 % to +10 % over seeds (`scripts/eq10_seeds.sh`).";
+        slow fluctuation n(t) has few independent samples: from -4.6 % to +4.2 % over seeds 0-4 and S1-S3 \
+        (`scripts/eq10_seeds.sh`).";
     /// The periodic squat's first-cycle power ratio.
     pub const SQUAT_POWER_RATIO: &str = "both laws' power sits on the floor the simulated drive pays to follow the knee at \
         pretension (the `none` law's row: the drum's Coulomb and viscous friction, `exo_sim::ActuatorParams::default`). Above \

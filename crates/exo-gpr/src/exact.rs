@@ -19,7 +19,7 @@
 //! A model with a std table also gets the certified mean table of [`crate::mean_table`] (built
 //! at load from the weights, a few ms): inside its region the mean is the table's,
 //! O(degree^2) instead of the O(n) kernel row, within its bound (at most
-//! [`crate::mean_table::MEAN_TABLE_TOLERANCE`], 1.7e-10 for the bundled model) of the sum above,
+//! [`crate::mean_table::MEAN_TABLE_TOLERANCE`], 2.8e-10 for the bundled model) of the sum above,
 //! and with both tables a query needs no kernel row at all; elsewhere, and without a table, the
 //! mean is the sum, reproduced bit for bit from the file.
 

@@ -42,9 +42,9 @@
 //! exceeds it is not used. Only RBF kernels of two inputs get a table (Matern kernels have too
 //! few derivatives for this bound); queries outside the region (or any model without a table)
 //! use the exact kernel row. At build the table is compared with the exact path at one point of
-//! each cell. For the bundled 1000-point model (`||s||_H = 4.89`, `y_std = 0.136`): 3 x 3 cells
-//! of degree 16 (2601 coefficients), certified within 1.7e-10 of the activation (the largest
-//! error measured against the exact path is 1.3e-12), built in a few ms at load, about 0.3 us
+//! each cell. For the bundled 1000-point model (`||s||_H = 5.40`, `y_std = 0.136`): 3 x 3 cells
+//! of degree 16 (2601 coefficients), certified within 2.8e-10 of the activation (the largest
+//! error measured against the exact path is 2.2e-12), built in a few ms at load, about 0.3 us
 //! per query.
 
 use nalgebra::DMatrix;

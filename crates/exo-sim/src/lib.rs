@@ -348,7 +348,7 @@ pub struct Simulator {
     body: Body,
     activation_map: ActivationMap,
     fatigue: FatigueModel,
-    activation_noise: OrnsteinUhlenbeck,
+    activation_fluctuation: OrnsteinUhlenbeck,
     activation_rng: Rng,
     imus: [ImuModel; 4],
     world_to_ned: UnitQuaternion<f64>,
@@ -379,9 +379,9 @@ impl Simulator {
         let activation_map = ActivationMap::new(spec.physiology, lambda);
         let fatigue = FatigueModel::new(activation_map.fatigue_params().map_err(subject::SubjectError::from)?);
         let mut activation_rng = Rng::stream(seed, stream::ACTIVATION);
-        let activation_noise = OrnsteinUhlenbeck::new(
-            spec.physiology.activation_noise,
-            spec.physiology.activation_noise_tau,
+        let activation_fluctuation = OrnsteinUhlenbeck::new(
+            spec.physiology.activation_fluctuation_cv,
+            spec.physiology.activation_fluctuation_tau,
             DT * f64::from(config.sensor_divisor),
             &mut activation_rng,
         );
@@ -409,7 +409,7 @@ impl Simulator {
             body,
             activation_map,
             fatigue,
-            activation_noise,
+            activation_fluctuation,
             activation_rng,
             imus,
             world_to_ned,
@@ -554,8 +554,8 @@ impl Simulator {
                 self.fatigue.v()
             };
             self.truth.fatigue = v;
-            let noise = self.activation_noise.step(&mut self.activation_rng);
-            let a = self.activation_map.activation(knee.tau_hat, posture.knee_flexion, self.truth.knee_flexion_rate, v) + noise;
+            let fluctuation = self.activation_fluctuation.step(&mut self.activation_rng);
+            let a = self.activation_map.activation(knee.tau_hat, posture.knee_flexion, self.truth.knee_flexion_rate, v) * (1.0 + fluctuation);
             self.truth.activation = a.clamp(0.0, 1.0);
         }
         self.truth.emg_uv = self.emg.sample(self.truth.activation);

@@ -18,9 +18,9 @@
 //! r_q(theta) = lambda * (r_base + r_peak * exp(-((theta - theta_r) / w_r)^2))   patellar-tendon moment arm
 //! f_l(theta) = max(0.3, exp(-((theta - theta_opt) / w_l)^2))                  force-length factor
 //! u          = max(tau_hat, 0) / (r_q f_l F_max)                                  force demand, 0..1
-//! M          = m_0 + (1 - m_0) * min(u, 1)^p * (1 - k_v * dtheta/dt)             concentric costs more
+//! M_0        = m_0 + (1 - m_0) * min(u, 1)^p * (1 - k_v * dtheta/dt)             concentric costs more
 //!            + c_f * max(-tau_hat, 0) / (r_q F_max)                               co-contraction against flexion moments
-//!            + n(t)                                                               physiological fluctuation (OU)
+//! M          = M_0 * (1 + n(t))                                                   physiological fluctuation (OU)
 //! ```
 //!
 //! clamped to [0, 1]. The moment-arm curve has the literature's shape (about 4-5 cm, peaking
@@ -29,6 +29,19 @@
 //! the curvilinear EMG-force relation of large muscles (EMG rising faster than force), so the map
 //! from (torque, angle) to activation is nonlinear and differs between subjects: that is what
 //! the GPR of Sec. II-C has to learn.
+//!
+//! The fluctuation `n(t)` is the slow wander of the neural drive, the part of it that makes a
+//! held contraction's force unsteady (force fluctuations are the low-pass filtered common drive
+//! of the motor units: Negro, Holobar and Farina, J. Physiol. 587, 2009). It is signal-dependent,
+//! as motor noise is: its standard deviation grows in proportion to the drive (Harris and
+//! Wolpert, Nature 394, 1998; Jones, Hamilton and Wolpert, J. Neurophysiol. 88, 2002), and the
+//! quadriceps' force variability grows with the contraction level (Christou, Grossman and
+//! Carlton, J. Mot. Behav. 34, 2002). Its size is the force's steadiness carried through the
+//! EMG-force exponent: held submaximal knee-extension forces of young adults vary by a few per
+//! cent (Tracy and Enoka, J. Appl. Physiol. 92, 2002), and with `M ~ F^p` the drive's relative
+//! fluctuation is `p` times the force's, so 2-3.5 % for the presets (ours within that range).
+//! The EMG's own amplitude variability at a steady drive (a random interference signal) is
+//! separate: the raw EMG synthesis ([`crate::sensors`]) draws it.
 //!
 //! # Fatigue
 //!
@@ -150,10 +163,11 @@ pub struct Physiology {
     pub flexion_co_contraction: f64,
     /// Velocity gain `k_v`, s/rad: extending under load (concentric) costs more.
     pub velocity_gain: f64,
-    /// Standard deviation of the physiological fluctuation `n(t)`.
-    pub activation_noise: f64,
+    /// Relative standard deviation (coefficient of variation) of the physiological fluctuation
+    /// `n(t)`: the activation is `M_0 (1 + n(t))`.
+    pub activation_fluctuation_cv: f64,
     /// Correlation time of `n(t)`, s.
-    pub activation_noise_tau: f64,
+    pub activation_fluctuation_tau: f64,
     /// Fatigue constant `C_F` of eq 8, s.
     pub c_f: f64,
     /// Recovery rate `R` of eq 8.
@@ -184,8 +198,8 @@ impl Physiology {
             co_contraction: 0.03,
             flexion_co_contraction: 0.3,
             velocity_gain: 0.08,
-            activation_noise: 0.03,
-            activation_noise_tau: 1.0,
+            activation_fluctuation_cv: 0.025,
+            activation_fluctuation_tau: 1.0,
             c_f: 15.0,
             recovery_rate: exo_core::fatigue::DEFAULT_RECOVERY_RATE,
             m_th: 0.08,
@@ -210,7 +224,7 @@ impl Physiology {
                 optimal_flexion_deg: 62.0,
                 activation_exponent: 1.45,
                 co_contraction: 0.045,
-                activation_noise: 0.045,
+                activation_fluctuation_cv: 0.035,
                 c_f: 13.0,
                 emg_rms_at_mvc_uv: 320.0,
                 ..base
@@ -224,7 +238,7 @@ impl Physiology {
                 activation_exponent: 1.15,
                 co_contraction: 0.025,
                 velocity_gain: 0.12,
-                activation_noise: 0.025,
+                activation_fluctuation_cv: 0.02,
                 c_f: 17.0,
                 emg_rms_at_mvc_uv: 460.0,
                 ..base
@@ -249,7 +263,7 @@ impl Physiology {
             co_contraction: r.uniform_in(0.02, 0.05),
             flexion_co_contraction: r.uniform_in(0.2, 0.4),
             velocity_gain: r.uniform_in(0.04, 0.14),
-            activation_noise: r.uniform_in(0.02, 0.05),
+            activation_fluctuation_cv: r.uniform_in(0.015, 0.04),
             c_f: r.uniform_in(12.0, 20.0),
             emg_rms_at_mvc_uv: r.uniform_in(250.0, 500.0),
             ..base
@@ -270,8 +284,8 @@ impl Physiology {
             ("co_contraction", self.co_contraction, 0.0, 0.5, "in [0, 0.5]"),
             ("flexion_co_contraction", self.flexion_co_contraction, 0.0, 2.0, "in [0, 2]"),
             ("velocity_gain", self.velocity_gain, 0.0, 0.5, "in [0, 0.5] s/rad"),
-            ("activation_noise", self.activation_noise, 0.0, 0.2, "in [0, 0.2]"),
-            ("activation_noise_tau", self.activation_noise_tau, 0.001, 100.0, "in [0.001, 100] s"),
+            ("activation_fluctuation_cv", self.activation_fluctuation_cv, 0.0, 0.2, "in [0, 0.2]"),
+            ("activation_fluctuation_tau", self.activation_fluctuation_tau, 0.001, 100.0, "in [0.001, 100] s"),
             ("c_f", self.c_f, 0.1, 10_000.0, "in [0.1, 10000] s"),
             ("recovery_rate", self.recovery_rate, 0.0, 100.0, "in [0, 100]"),
             ("m_th", self.m_th, 0.0, 1.0, "in [0, 1]"),

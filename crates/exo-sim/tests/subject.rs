@@ -54,7 +54,7 @@ fn activation_is_nonlinear_and_subject_specific() {
 #[test]
 fn true_fatigue_follows_eq_8() {
     let mut c = common::config(Preset::S2, MotionKind::StaticSquat, 1);
-    c.subject.physiology.activation_noise = 0.0;
+    c.subject.physiology.activation_fluctuation_cv = 0.0;
     let mut sim = Simulator::new(c).unwrap();
     sim.run_until(6.0).unwrap();
     let (v0, a) = (sim.truth().fatigue, sim.truth().activation);
