@@ -232,6 +232,9 @@ pub struct ActuatorModel {
     command: ActuatorCommand,
     faults: FaultFlags,
     truth: ActuatorTruth,
+    /// The knee angle of the last step's end and the path length there: the next step starts
+    /// where this one ended, so its start needs no second evaluation of the path.
+    last_path: (f64, f64),
 }
 
 impl ActuatorModel {
@@ -239,7 +242,8 @@ impl ActuatorModel {
     pub fn new(p: ActuatorParams, arm: MomentArm, theta: f64) -> Self {
         let path = TendonPath::new(arm);
         // Choose the tendon's rest length so that x = 0 holds the pretension.
-        let x0 = path.length(theta) - p.pretension / p.stiffness;
+        let start = path.length(theta);
+        let x0 = start - p.pretension / p.stiffness;
         let mut m = Self {
             m_eff: p.effective_mass(),
             k_f: p.force_constant(),
@@ -251,6 +255,7 @@ impl ActuatorModel {
             command: ActuatorCommand::position(0.0).unwrap_or(ActuatorCommand::disabled()),
             faults: FaultFlags::NONE,
             truth: ActuatorTruth::default(),
+            last_path: (theta, start),
         };
         m.truth = m.evaluate(theta, 0.0, 0.0);
         m
@@ -337,7 +342,10 @@ impl ActuatorModel {
         let mut current = 0.0;
         let p = self.p;
         // The path is smooth over a millisecond: interpolate it linearly between the ends.
-        let (path_from, path_to) = (self.path.length(theta_from), self.path.length(theta_to));
+        let (last_theta, last_length) = self.last_path;
+        let path_from = if theta_from == last_theta { last_length } else { self.path.length(theta_from) };
+        let path_to = self.path.length(theta_to);
+        self.last_path = (theta_to, path_to);
         let path_rate = (path_to - path_from) / dt;
         for k in 0..SUBSTEPS {
             let s = (k as f64 + 0.5) / SUBSTEPS as f64;

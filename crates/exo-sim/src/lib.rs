@@ -37,6 +37,7 @@ pub mod wrist;
 
 use core::time::Duration;
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -287,7 +288,7 @@ impl<T: Corruptible> Publisher<T> {
             Some(SensorFault::Timeout | SensorFault::Disconnected) => None,
             Some(SensorFault::NotANumber) => Some(Stamped::new(sample.timestamp, T::nan())),
             Some(SensorFault::FreezeTimestamp) => {
-                port.error.set(None);
+                port.answer(None);
                 return;
             }
             Some(SensorFault::FreezeValue) => {
@@ -314,13 +315,8 @@ impl<T: Corruptible> Publisher<T> {
             }
         };
         match fault.and_then(|f| f.error_kind()) {
-            Some(kind) => port.error.set(Some(kind)),
-            None => {
-                port.error.set(None);
-                if let Some(s) = out {
-                    port.latest.set(Some(s));
-                }
-            }
+            Some(kind) => port.fail(kind),
+            None => port.answer(out),
         }
         if fault.is_none() {
             self.last_good = Some(sample.value);
@@ -396,8 +392,8 @@ impl Simulator {
         let actuator = config.device_worn.then(|| ActuatorModel::new(config.actuator, config.moment_arm, start.posture.knee_flexion));
         let ports = Arc::new(Ports::new());
         if !config.device_worn {
-            ports.load_cell.error.set(Some(ErrorKind::Disconnected));
-            ports.actuator.state.error.set(Some(ErrorKind::Disconnected));
+            ports.load_cell.fail(ErrorKind::Disconnected);
+            ports.actuator.state.fail(ErrorKind::Disconnected);
         }
         let mut sim = Self {
             wrench_front: WrenchModel::new(config.wrench, Rng::stream(seed, stream::WRENCH_FRONT)),
@@ -494,7 +490,8 @@ impl Simulator {
 
     /// Advances 1 ms. Allocation-free.
     pub fn step(&mut self) -> Result<&Truth, SimError> {
-        let now = Duration::from_nanos((self.tick + 1).saturating_mul(1_000_000));
+        let now_ns = (self.tick + 1).saturating_mul(1_000_000);
+        let now = Duration::from_nanos(now_ns);
         let t = now.as_secs_f64();
         let (unresponsive, flags) = self.config.faults.actuator_faults(now);
         let sample = self.plan.sample(t);
@@ -512,7 +509,7 @@ impl Simulator {
         }
         self.theta = theta;
         self.tick += 1;
-        self.ports.time.set(now);
+        self.ports.time_ns.store(now_ns, Ordering::Release);
         let sensors = self.tick.is_multiple_of(u64::from(self.config.sensor_divisor));
         self.truth.time = t;
         self.truth.knee_flexion_rate = sample.knee_flexion_rate;
@@ -522,10 +519,9 @@ impl Simulator {
             let state = ActuatorState { position: a.position, velocity: a.velocity, current: a.current, faults: a.faults };
             let port = &self.ports.actuator.state;
             if unresponsive {
-                port.error.set(Some(ErrorKind::Timeout));
+                port.fail(ErrorKind::Timeout);
             } else {
-                port.error.set(None);
-                port.latest.set(Some(Stamped::new(now, state)));
+                port.answer(Some(Stamped::new(now, state)));
             }
             let reading = self.load_cell.sample(tension);
             self.load_pub.publish(&self.ports.load_cell, Stamped::new(now, reading), &self.config.faults);

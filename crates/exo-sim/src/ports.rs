@@ -7,6 +7,7 @@
 //! to the 1 kHz force-loop thread, while the simulator advances on its own schedule.
 
 use core::time::Duration;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use exo_core::imu::EulerYpr;
@@ -56,6 +57,11 @@ impl<T: Copy> Register<T> {
     pub(crate) fn set(&self, value: T) {
         *self.lock() = value;
     }
+
+    /// Changes the value in place under one lock.
+    fn update(&self, change: impl FnOnce(&mut T)) {
+        change(&mut self.lock());
+    }
 }
 
 impl<T: Copy> Register<Option<T>> {
@@ -64,24 +70,50 @@ impl<T: Copy> Register<Option<T>> {
     }
 }
 
-/// One sensor's output register.
-#[derive(Debug)]
-pub(crate) struct SensorPort<T: Copy> {
-    pub(crate) latest: Register<Option<Stamped<T>>>,
-    pub(crate) error: Register<Option<ErrorKind>>,
+/// What a sensor shows: its latest sample and its current error.
+#[derive(Debug, Clone, Copy)]
+struct Output<T: Copy> {
+    latest: Option<Stamped<T>>,
+    error: Option<ErrorKind>,
 }
+
+/// One sensor's output register: the sample and the error in one register, so that a reading
+/// and a publication each take one lock.
+#[derive(Debug)]
+pub(crate) struct SensorPort<T: Copy>(Register<Output<T>>);
 
 impl<T: Copy> SensorPort<T> {
     fn new() -> Self {
-        Self { latest: Register::new(None), error: Register::new(None) }
+        Self(Register::new(Output { latest: None, error: None }))
+    }
+
+    /// The device fails with `kind` until it answers again; its last sample is kept.
+    pub(crate) fn fail(&self, kind: ErrorKind) {
+        self.0.update(|o| o.error = Some(kind));
+    }
+
+    /// The device answers: no error, and `sample`, if any, is its latest.
+    pub(crate) fn answer(&self, sample: Option<Stamped<T>>) {
+        self.0.update(|o| {
+            o.error = None;
+            if sample.is_some() {
+                o.latest = sample;
+            }
+        });
+    }
+
+    /// The current error, if any.
+    fn error(&self) -> Option<ErrorKind> {
+        self.0.get().error
     }
 
     fn read(&self, device: &'static str) -> Result<Stamped<T>, SimDeviceError> {
-        if let Some(kind) = self.error.get() {
+        let Output { latest, error } = self.0.get();
+        if let Some(kind) = error {
             return Err(SimDeviceError { device, kind });
         }
         // Nothing sampled yet: the device has not answered.
-        self.latest.get().ok_or(SimDeviceError { device, kind: ErrorKind::Timeout })
+        latest.ok_or(SimDeviceError { device, kind: ErrorKind::Timeout })
     }
 }
 
@@ -95,7 +127,8 @@ pub(crate) struct ActuatorPort {
 /// All registers of the simulated device.
 #[derive(Debug)]
 pub(crate) struct Ports {
-    pub(crate) time: Register<Duration>,
+    /// The simulated time of the last step, ns: read by every clock query, so an atomic.
+    pub(crate) time_ns: AtomicU64,
     pub(crate) imus: [SensorPort<EulerYpr>; 4],
     pub(crate) wrench_front: SensorPort<Wrench>,
     pub(crate) wrench_rear: SensorPort<Wrench>,
@@ -106,7 +139,7 @@ pub(crate) struct Ports {
 impl Ports {
     pub(crate) fn new() -> Self {
         Self {
-            time: Register::new(Duration::ZERO),
+            time_ns: AtomicU64::new(0),
             imus: [SensorPort::new(), SensorPort::new(), SensorPort::new(), SensorPort::new()],
             wrench_front: SensorPort::new(),
             wrench_rear: SensorPort::new(),
@@ -124,7 +157,7 @@ pub struct SimClock {
 
 impl Clock for SimClock {
     fn now(&self) -> Duration {
-        self.ports.time.get()
+        Duration::from_nanos(self.ports.time_ns.load(Ordering::Acquire))
     }
 }
 
@@ -204,7 +237,7 @@ impl ErrorType for SimActuator {
 impl TendonActuator for SimActuator {
     fn command(&mut self, command: ActuatorCommand) -> Result<(), Self::Error> {
         let port = &self.ports.actuator;
-        if let Some(kind) = port.state.error.get() {
+        if let Some(kind) = port.state.error() {
             return Err(SimDeviceError { device: ACTUATOR, kind });
         }
         port.pending.set(Some(command));
