@@ -45,13 +45,18 @@ pub mod notes {
         shift and crosstalk; so the simulation's RMSEs are lower, by a factor of about 2-5, and its test RMSE exceeds the \
         training one by less. The noise was not raised to match: there is no source for the size of those artefacts.";
     /// The static squat's time to V = 0.8.
-    pub const STATIC_SQUAT_TIME: &str = "the unassisted time is set by C_F, which eq 10 (`exo calibrate-cf`) calibrates for this \
-        (subject, GPR model) pair; the assisted times then follow from how far assistance lowers the GPR's activation estimate, \
-        which the simulated subject's EMG-force map decides. Compare the true-V column: where V-GPR and true V agree, the gap is \
-        the simulated subject's, not the estimator's. V-EMG follows the true V within about 1 %; V-GPR differs from it by \
-        the GPR's error at the held squat, which its training data see only at a few squat bottoms, where the activation's \
-        slow fluctuation n(t) has few independent samples: from -4.6 % to +4.2 % over seeds 0-4 and S1-S3 \
-        (`scripts/eq10_seeds.sh`).";
+    pub const STATIC_SQUAT_TIME: &str = "the unassisted time is set by C_F, which eq 10 (`exo calibrate-cf`) \
+        calibrates for this (subject, GPR model) pair; the assisted times then follow from how far assistance lowers \
+        the GPR's activation estimate, which the simulated subject's EMG-force map decides. Compare the true-V column: \
+        where V-GPR and true V agree, the gap is the simulated subject's, not the estimator's. V-EMG follows the true \
+        V within about 1 %; V-GPR differs from it by the GPR's error at the held squat, which its training data see \
+        only at a few squat bottoms, where the activation's slow fluctuation n(t) has few independent samples: from \
+        -4.6 % to +4.2 % over seeds 0-4 and S1-S3 (`scripts/eq10_seeds.sh`). Under assistance the held torque falls to \
+        where the GPR's training half has fewer points at that depth, and its error grows (the RMS(E - EMG) column): \
+        where the estimate stops falling with the torque, MFAC raises its assistance and V-GPR reaches 0.8 sooner than \
+        the true V, which can put MFAC's V-GPR time before the constant law's. The true-V column gives the order the \
+        subject's muscle sees; it depends on the mean assistance over the hold (the mean p column), which MFAC, \
+        starting low and rising, can keep near or below the constant law's 15 %.";
     /// The periodic squat's first-cycle power ratio.
     pub const SQUAT_POWER_RATIO: &str = "both laws' power sits on the floor the simulated drive pays to follow the knee at \
         pretension (the `none` law's row: the drum's Coulomb and viscous friction, `exo_sim::ActuatorParams::default`). Above \
