@@ -250,6 +250,44 @@ impl StiffnessLaw {
             Self::Integral { .. } => "Integral",
         }
     }
+
+    /// The law called `name`: a session's name as [`StiffnessLaw::name`] gives it, in any case,
+    /// with `-`, `_` or a space between its words (`Integral 1s`, `integral-1s`), or `integral`
+    /// with its `window_s`. The window's range is checked where the law is used
+    /// ([`CommandStrategy::new`]).
+    pub fn parse(name: &str, window_s: Option<f64>) -> Result<Self, LawNameError> {
+        let n = name.trim().to_ascii_lowercase().replace(['_', ' '], "-");
+        match (n.as_str(), window_s) {
+            ("control", None) => Ok(Self::Control),
+            ("baseline", None) => Ok(Self::Baseline),
+            ("proportional", None) => Ok(Self::Proportional),
+            ("integral-1s", None) => Ok(Self::Integral { window_s: 1.0 }),
+            ("integral-2s", None) => Ok(Self::Integral { window_s: 2.0 }),
+            ("integral", Some(window_s)) => Ok(Self::Integral { window_s }),
+            ("integral", None) => Err(LawNameError::NeedsWindow),
+            ("control" | "baseline" | "proportional" | "integral-1s" | "integral-2s", Some(_)) => {
+                Err(LawNameError::TakesNoWindow(name.to_owned()))
+            }
+            _ => Err(LawNameError::Unknown(name.to_owned())),
+        }
+    }
+}
+
+/// Why [`StiffnessLaw::parse`] did not understand a law's name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LawNameError {
+    /// No law has that name.
+    #[error(
+        "law must be control, baseline, proportional, integral-1s, integral-2s or integral, got '{0}'"
+    )]
+    Unknown(String),
+    /// `integral` without a window.
+    #[error("law 'integral' needs window_s")]
+    NeedsWindow,
+    /// A window given to a law that has its own, or none.
+    #[error("law '{0}' takes no window_s")]
+    TakesNoWindow(String),
 }
 
 /// What became of a co-contraction sample.
@@ -485,6 +523,44 @@ impl EmgCommandChain {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_session_name_parses_back_to_its_law_and_bad_names_say_why() {
+        let sessions = [
+            StiffnessLaw::Control,
+            StiffnessLaw::Baseline,
+            StiffnessLaw::Proportional,
+            StiffnessLaw::Integral { window_s: 1.0 },
+            StiffnessLaw::Integral { window_s: 2.0 },
+        ];
+        for law in sessions {
+            assert_eq!(
+                StiffnessLaw::parse(law.name(), None),
+                Ok(law),
+                "{}",
+                law.name()
+            );
+        }
+        assert_eq!(
+            StiffnessLaw::parse("INTEGRAL_2S", None),
+            Ok(StiffnessLaw::Integral { window_s: 2.0 })
+        );
+        assert_eq!(
+            StiffnessLaw::parse("integral", Some(1.5)),
+            Ok(StiffnessLaw::Integral { window_s: 1.5 })
+        );
+        assert_eq!(
+            StiffnessLaw::parse("integral", None),
+            Err(LawNameError::NeedsWindow)
+        );
+        assert_eq!(
+            StiffnessLaw::parse("Baseline", Some(1.0)),
+            Err(LawNameError::TakesNoWindow("Baseline".into()))
+        );
+        let unknown = StiffnessLaw::parse("integral-3s", None).unwrap_err();
+        assert_eq!(unknown, LawNameError::Unknown("integral-3s".into()));
+        assert!(unknown.to_string().contains("integral-1s"), "{unknown}");
+    }
 
     #[test]
     fn the_scale_is_full_without_co_contraction_and_nothing_from_the_threshold() {

@@ -337,8 +337,10 @@ pub struct Summary {
     pub first_vs_rest_error: (f64, f64),
 }
 
+/// A session law's place in [`SESSIONS`], which orders the figures' bars and colours; a law of
+/// no session (none reaches the figures) gets the place after the last, its own colour.
 fn index_of(law: StiffnessLaw) -> usize {
-    SESSIONS.iter().position(|l| *l == law).unwrap_or(0)
+    SESSIONS.iter().position(|l| *l == law).unwrap_or(SESSIONS.len())
 }
 
 impl Summary {
@@ -380,7 +382,7 @@ enum Measure {
 }
 
 fn session_color(k: usize) -> usize {
-    [7, 1, 2, 0, 4][k % 5]
+    [7, 1, 2, 0, 4].get(k).copied().unwrap_or(5)
 }
 
 /// Fig. 5: participant 1's example block, one colour per session.

@@ -14,27 +14,7 @@ use crate::value_error;
 /// The law named `name` (`control`, `baseline`, `proportional`, `integral`, with `window_s`
 /// for the last; `integral-1s` and `integral-2s` name the study's two).
 fn law(name: &str, window_s: Option<f64>) -> PyResult<StiffnessLaw> {
-    let n = name.to_ascii_lowercase().replace(['_', ' '], "-");
-    let law = match (n.as_str(), window_s) {
-        ("control", None) => StiffnessLaw::Control,
-        ("baseline", None) => StiffnessLaw::Baseline,
-        ("proportional", None) => StiffnessLaw::Proportional,
-        ("integral", Some(w)) => StiffnessLaw::Integral { window_s: w },
-        ("integral-1s", None) => StiffnessLaw::Integral { window_s: 1.0 },
-        ("integral-2s", None) => StiffnessLaw::Integral { window_s: 2.0 },
-        ("integral", None) => return Err(value_error("law 'integral' needs window_s")),
-        (_, Some(_))
-            if matches!(n.as_str(), "control" | "baseline" | "proportional" | "integral-1s" | "integral-2s") =>
-        {
-            return Err(value_error(format!("law '{name}' takes no window_s")));
-        }
-        _ => {
-            return Err(value_error(format!(
-                "law must be control, baseline, proportional, integral-1s, integral-2s or integral, got '{name}'"
-            )));
-        }
-    };
-    Ok(law)
+    StiffnessLaw::parse(name, window_s).map_err(value_error)
 }
 
 fn status_name(s: SampleStatus) -> &'static str {

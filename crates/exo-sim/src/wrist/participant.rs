@@ -176,7 +176,7 @@ impl InternalModel {
     /// Scores `pattern`.
     pub fn score(&self, pattern: &Pattern) -> Result<Score, WristError> {
         let mut wrist = self.wrist.clone();
-        let p = wrist.participant().clone();
+        let effort_weight = wrist.participant().effort_weight;
         let mut law = CommandStrategy::new(self.law, PAPER_THRESHOLD, 100.0)?;
         let (mut env_f, mut env_e) = (self.envelope.clone(), self.envelope.clone());
         let t0 = MODEL_START_S;
@@ -208,7 +208,7 @@ impl InternalModel {
         }
         let n = scored as f64;
         let (error_deg2, effort) = (err2 / n, effort / n);
-        Ok(Score { error_deg2, effort, cost: error_deg2 + p.effort_weight * effort })
+        Ok(Score { error_deg2, effort, cost: error_deg2 + effort_weight * effort })
     }
 
     /// The pattern minimising `J` from `start`, by Nelder-Mead within `evaluations` scorings.

@@ -398,7 +398,7 @@ fn isometric_block(
 ) -> Result<IsometricBlock, WristError> {
     let mut out = IsometricBlock { repetition, flexion: [0.0; 2], extension: [0.0; 2] };
     for (flexing, bar, goal) in [(true, bar_f, 0.2 * mvt.0.abs()), (false, bar_e, 0.2 * mvt.1.abs())] {
-        let p = rig.wrist.participant().clone();
+        let p = rig.wrist.participant();
         let s = rig.wrist.capacity();
         // The participant holds the torque in view: the drive for it at their present capacity.
         let drive = if flexing {
