@@ -421,3 +421,34 @@ pub fn write_sweep(out: &Path, spec: &SweepSpec, rows: &[SweepRow]) -> Result<Ve
     files.extend(save(&figure, &out.join("sweep"))?);
     Ok(files)
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_trial_or_a_calibration_that_fails_is_a_row_with_its_error_and_no_measures() {
+        let base = Base::bundled().unwrap();
+        let spec = SweepSpec { population: 1, laws: vec![LawSpec::None], duration_s: 2.0, ..SweepSpec::default() };
+        let member = sweep_member(&spec, 0).unwrap();
+        let trial = sweep_trials(&spec).remove(0);
+        // A C_F eq 8 refuses: the trial's configuration fails before it runs.
+        let failed = run_sweep_trial(&base, &spec, &trial, &member, -1.0);
+        let error = failed.error.as_deref().expect("the row carries the trial's error");
+        assert!(error.contains("c_f"), "{error}");
+        assert!(failed.energy_j.is_nan() && failed.v_true_end.is_nan() && failed.time_to_v08_gpr_s.is_none());
+        assert_eq!((failed.wearer, failed.subject.as_str(), failed.law.as_str()), (0, member.spec.id.as_str(), "none"));
+        // A failed calibration: the same row, that error, no C_F.
+        let why = "endurance trial \"E020\" did not end, at 600 s".to_owned();
+        let uncalibrated = sweep_row(&base, &spec, &trial, &member, &Err(why.clone()));
+        assert_eq!(uncalibrated.error.as_ref(), Some(&why));
+        assert!(uncalibrated.c_f.is_nan() && uncalibrated.energy_j.is_nan());
+        // The table keeps both rows, each error one quoted field (its quotes doubled).
+        let csv = sweep_csv(&[failed.clone(), uncalibrated]);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 3, "{csv}");
+        assert!(lines[2].ends_with("\"endurance trial \"\"E020\"\" did not end, at 600 s\""), "{}", lines[2]);
+        assert!(lines[1].ends_with(&format!("\"{}\"", error.replace('"', "\"\""))), "{}", lines[1]);
+    }
+}
