@@ -375,12 +375,8 @@ impl Simulator {
         let activation_map = ActivationMap::new(spec.physiology, lambda);
         let fatigue = FatigueModel::new(activation_map.fatigue_params().map_err(subject::SubjectError::from)?);
         let mut activation_rng = Rng::stream(seed, stream::ACTIVATION);
-        let activation_fluctuation = OrnsteinUhlenbeck::new(
-            spec.physiology.activation_fluctuation_cv,
-            spec.physiology.activation_fluctuation_tau,
-            DT * f64::from(config.sensor_divisor),
-            &mut activation_rng,
-        );
+        let activation_fluctuation =
+            spec.physiology.activation_fluctuation(DT * f64::from(config.sensor_divisor), &mut activation_rng);
         let sensor_rate = 1.0 / (DT * f64::from(config.sensor_divisor));
         let imus = ImuSite::ALL.map(|s| ImuModel::new(config.imu_noise, sensor_rate, s == ImuSite::Thigh, Rng::stream(seed, stream::IMU + s as u64)));
         let heading = Rng::stream(seed, stream::HEADING).uniform_in(-std::f64::consts::PI, std::f64::consts::PI);
@@ -551,8 +547,8 @@ impl Simulator {
             };
             self.truth.fatigue = v;
             let fluctuation = self.activation_fluctuation.step(&mut self.activation_rng);
-            let a = self.activation_map.activation(knee.tau_hat, posture.knee_flexion, self.truth.knee_flexion_rate, v) * (1.0 + fluctuation);
-            self.truth.activation = a.clamp(0.0, 1.0);
+            let drive = self.activation_map.activation(knee.tau_hat, posture.knee_flexion, self.truth.knee_flexion_rate, v);
+            self.truth.activation = subject::fluctuated(drive, fluctuation);
         }
         self.truth.emg_uv = self.emg.sample(self.truth.activation);
         if sample_sensors {

@@ -678,8 +678,7 @@ pub fn record_endurance(
         let mut synth =
             EmgSynth::new(p.emg_rms_at_mvc_uv, p.emg_baseline_uv, fs, Rng::stream(seed, stream_endurance::EMG))?;
         let mut noise_rng = Rng::stream(seed, stream_endurance::ACTIVATION);
-        let mut noise =
-            crate::rng::OrnsteinUhlenbeck::new(p.activation_fluctuation_cv, p.activation_fluctuation_tau, DT, &mut noise_rng);
+        let mut noise = p.activation_fluctuation(DT, &mut noise_rng);
         let mut sensor_rng = Rng::stream(seed, stream_endurance::DYNAMOMETER);
         let mut display = EmgDisplay::new(fs, mvc, rest)?;
         let mut emg_csv = Csv::create(folder, &format!("{id}_emg.csv"), "t,emg")?;
@@ -713,7 +712,7 @@ pub fn record_endurance(
                 }
             };
             let fluctuation = noise.step(&mut noise_rng);
-            let activation = if drive > 0.0 { (drive * (1.0 + fluctuation)).clamp(0.0, 1.0) } else { 0.0 };
+            let activation = crate::subject::fluctuated(drive, fluctuation);
             let v = fatigue.step(activation, DT).unwrap_or(fatigue.v());
             let x = synth.sample(activation);
             shown = display.step(x);

@@ -55,7 +55,7 @@ use exo_core::fatigue::{FatigueError, FatigueParams};
 use exo_core::model::LegModel;
 use exo_core::scaling::{ScalingConfig, ScalingError, SubjectBody, scale_robot};
 
-use crate::rng::Rng;
+use crate::rng::{OrnsteinUhlenbeck, Rng};
 
 /// Errors building a subject; each names the field and the value.
 #[derive(Debug, thiserror::Error)]
@@ -270,6 +270,12 @@ impl Physiology {
         }
     }
 
+    /// The activation's slow fluctuation `n(t)` sampled every `dt` s, started from its
+    /// stationary distribution (one draw from `rng`).
+    pub fn activation_fluctuation(&self, dt: f64, rng: &mut Rng) -> OrnsteinUhlenbeck {
+        OrnsteinUhlenbeck::new(self.activation_fluctuation_cv, self.activation_fluctuation_tau, dt, rng)
+    }
+
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), SubjectError> {
         let checks: [(&'static str, f64, f64, f64, &'static str); 19] = [
@@ -437,6 +443,12 @@ impl ActivationMap {
     pub fn fatigue_params(&self) -> Result<FatigueParams, FatigueError> {
         FatigueParams::new(self.p.c_f, self.p.recovery_rate, self.p.m_th)
     }
+}
+
+/// The activation `M_0 (1 + n)` of the drive `m0` under the fluctuation `n`
+/// ([`Physiology::activation_fluctuation`]), clamped to [0, 1].
+pub fn fluctuated(m0: f64, n: f64) -> f64 {
+    (m0 * (1.0 + n)).clamp(0.0, 1.0)
 }
 
 #[cfg(test)]

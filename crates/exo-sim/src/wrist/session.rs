@@ -244,14 +244,21 @@ impl Recording {
     }
 }
 
+/// The mean of `env` without its first `head` and its last `tail` values.
+fn trimmed_mean(env: &[f64], head: usize, tail: usize) -> f64 {
+    let inner = &env[head..env.len() - tail];
+    inner.iter().sum::<f64>() / inner.len().max(1) as f64
+}
+
 /// The mean of a recording's 100 Hz envelope away from its first and last 0.5 s.
 fn envelope_level(raw: &[f64]) -> Result<f64, WristError> {
     let env = envelope_100hz(raw, 1.0 / DT)?;
-    let inner = &env[50.min(env.len() / 4)..env.len() - 50.min(env.len() / 4)];
-    Ok(inner.iter().sum::<f64>() / inner.len().max(1) as f64)
+    let trim = 50.min(env.len() / 4);
+    Ok(trimmed_mean(&env, trim, trim))
 }
 
-/// The mean of a recording's envelope through the device's online chain, after its first 0.5 s.
+/// The mean of a recording's envelope through the device's online chain, after its first 0.5 s
+/// (the causal chain settles at the start only).
 fn online_level(raw: &[f64]) -> Result<f64, WristError> {
     let mut chain = exo_core::signal::stiffness::OnlineStudyEnvelope::new(1.0 / DT)?;
     let mut env = Vec::with_capacity(raw.len() / 10);
@@ -260,8 +267,7 @@ fn online_level(raw: &[f64]) -> Result<f64, WristError> {
             env.push(e);
         }
     }
-    let inner = &env[50.min(env.len() / 2)..];
-    Ok(inner.iter().sum::<f64>() / inner.len().max(1) as f64)
+    Ok(trimmed_mean(&env, 50.min(env.len() / 2), 0))
 }
 
 /// Runs one session of `participant` under `law` on `day`.
