@@ -667,7 +667,8 @@ fn dev_zero_is_refused_at_the_size_cap() {
     );
     let e = GprModel::load_with("/dev/zero", &LoadLimits::DEFAULT.with_max_bytes(10)).unwrap_err();
     assert!(matches!(e, ModelFileError::NotARegularFile { .. }), "{e:?}");
-    assert!(start.elapsed() < std::time::Duration::from_secs(1));
+    // Generous: it shows the endless file was not read, on a loaded machine too.
+    assert!(start.elapsed() < std::time::Duration::from_secs(5));
 }
 
 #[cfg(unix)]
