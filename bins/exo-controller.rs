@@ -147,6 +147,8 @@ fn main_with(args: &Args) -> Result<u8, String> {
         timing_report: args.timing_report.clone(),
         config_text: text,
         embedded_model: embedded,
+        // The device reads its model from the configuration at start-up.
+        gpr_model: None,
         no_log: args.no_log,
     };
     let summary = match config.device.backend {

@@ -4,6 +4,7 @@ mod emg;
 pub mod experiments;
 pub mod figures;
 mod files;
+mod model_cache;
 pub mod overview;
 pub mod paper;
 mod parallel;

@@ -29,6 +29,8 @@ pub use sides::{
     CONTROL_WATCHDOG, ControlSide, ControllerError, ForceSide, SimControlSide, SimController, SimForceSide, leg_model, load_gpr, read_frame,
     step_plant,
 };
+/// The model [`load_gpr`] reads and [`RunOptions::gpr_model`] takes.
+pub use exo_gpr::AnyModel;
 pub use supervisor::{CalibrationProblem, Decision, PostureProblem, Request, ResetRefused, Supervisor, SupervisorSettings};
 pub use tick::{
     CONTROL_PERIOD, CalibrationSettings, ControlTick, FORCE_STEPS_PER_TICK, GprStd, OVER_TENSION, SettingRefused, TickError, TickOutput,

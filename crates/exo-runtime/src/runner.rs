@@ -56,6 +56,10 @@ pub struct RunOptions {
     pub config_text: String,
     /// The embedded default model's text (used when the config names the default model path).
     pub embedded_model: Option<&'static str>,
+    /// A model already read and validated, used in place of reading the configuration's
+    /// `subject.gpr_model` (each session gets its own copy): a caller running many sessions of
+    /// one model reads it once. The caller vouches that it is the configuration's model.
+    pub gpr_model: Option<std::sync::Arc<exo_gpr::AnyModel>>,
     /// Disable logging whatever the config says.
     pub no_log: bool,
 }
@@ -934,6 +938,14 @@ pub fn run_lock_step_observed(
     run_simulated(config, options, false, observe, observe_step)
 }
 
+/// The session's model: the caller's, already read, or the configuration's.
+fn session_model(config: &Config, options: &RunOptions) -> Result<exo_gpr::AnyModel, ControllerError> {
+    match &options.gpr_model {
+        Some(model) => Ok(exo_gpr::AnyModel::clone(model)),
+        None => load_gpr(config, options.embedded_model),
+    }
+}
+
 /// A session on the simulator, on two threads at real-time pace or lock-step on this one.
 fn run_simulated(
     config: &Config,
@@ -942,7 +954,7 @@ fn run_simulated(
     observe: &mut TickObserver<'_>,
     observe_step: &mut StepObserver<'_>,
 ) -> Result<Summary, ControllerError> {
-    let gpr = load_gpr(config, options.embedded_model)?;
+    let gpr = session_model(config, options)?;
     let ctl = SimController::new(config, gpr)?;
     let joint_names = ctl.sim().model().joint_names().map(str::to_owned).collect();
     let mut opened = open_session(config, options, realtime, joint_names, Vec::new(), Vec::new())?;
@@ -984,7 +996,7 @@ pub fn run_hardware(config: &Config, options: &RunOptions) -> Result<Summary, Co
     if options.pace == Some(Pace::Fast) {
         return Err(ControllerError::Pace("a real device runs at real-time pace only"));
     }
-    let gpr = load_gpr(config, options.embedded_model)?;
+    let gpr = session_model(config, options)?;
     let model = leg_model(config)?;
     let joint_names = model.joint_names().map(str::to_owned).collect();
     let tick = crate::tick::ControlTick::new(&config.tick_settings()?, model, gpr)?;
