@@ -129,26 +129,28 @@ struct Csv {
     path: PathBuf,
     out: BufWriter<File>,
     bytes: u64,
+    /// The line being formatted, reused: a recording is millions of lines.
+    line: String,
 }
 
 impl Csv {
     fn create(folder: &Path, name: &str, header: &str) -> Result<Self, RecordError> {
         let path = folder.join(name);
         let file = File::create(&path).map_err(|source| RecordError::Io { path: path.clone(), source })?;
-        let mut csv = Self { path, out: BufWriter::new(file), bytes: 0 };
+        let mut csv = Self { path, out: BufWriter::new(file), bytes: 0, line: String::with_capacity(64) };
         csv.line(format_args!("{header}"))?;
         Ok(csv)
     }
 
     fn line(&mut self, args: std::fmt::Arguments<'_>) -> Result<(), RecordError> {
-        let mut s = String::with_capacity(64);
-        std::fmt::write(&mut s, args).map_err(|_| RecordError::Io {
+        self.line.clear();
+        std::fmt::write(&mut self.line, args).map_err(|_| RecordError::Io {
             path: self.path.clone(),
             source: std::io::Error::other("formatting failed"),
         })?;
-        s.push('\n');
-        self.bytes += s.len() as u64;
-        self.out.write_all(s.as_bytes()).map_err(|source| RecordError::Io { path: self.path.clone(), source })
+        self.line.push('\n');
+        self.bytes += self.line.len() as u64;
+        self.out.write_all(self.line.as_bytes()).map_err(|source| RecordError::Io { path: self.path.clone(), source })
     }
 
     fn finish(mut self) -> Result<u64, RecordError> {
