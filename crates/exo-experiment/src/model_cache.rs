@@ -53,6 +53,12 @@ pub(crate) fn model_of(config: &Config, embedded: Option<&'static str>) -> Resul
         return Ok(Arc::clone(model));
     }
     let model = Arc::new(exo_runtime::load_gpr(config, embedded)?);
+    // A file that changed while it was read is used once, not remembered under either name.
+    if let Source::File { path, .. } = &source
+        && std::fs::metadata(path).ok().map(|meta| file_source(path.clone(), &meta)) != Some(source.clone())
+    {
+        return Ok(model);
+    }
     if models.len() == CAPACITY {
         models.remove(0);
     }
