@@ -33,7 +33,7 @@ static MODELS: Mutex<Vec<(Source, Arc<AnyModel>)>> = Mutex::new(Vec::new());
 /// The model `config` names (the bundled `embedded` text when the configuration names the
 /// default model path, as [`exo_runtime::load_gpr`] reads it), read at most once per process
 /// while the file is unchanged.
-pub(crate) fn model_of(config: &Config, embedded: Option<&'static str>) -> Result<Arc<AnyModel>, ControllerError> {
+pub(crate) fn cached_model(config: &Config, embedded: Option<&'static str>) -> Result<Arc<AnyModel>, ControllerError> {
     let path = &config.subject.gpr_model;
     let source = match embedded.filter(|_| path == exo_runtime::DEFAULT_GPR_MODEL_PATH) {
         Some(text) => Source::Bundled(text.as_ptr() as usize, text.len()),
@@ -94,14 +94,14 @@ mod tests {
         let file = dir.path().join("m.gpr.json");
         std::fs::write(&file, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
         let config = config_with_model(dir.path(), "m.gpr.json");
-        let first = model_of(&config, None).unwrap();
-        let again = model_of(&config, None).unwrap();
+        let first = cached_model(&config, None).unwrap();
+        let again = cached_model(&config, None).unwrap();
         assert!(Arc::ptr_eq(&first, &again), "the unchanged file is not read again");
         // Rewritten as exo writes models (a new file renamed over the old): read afresh.
         let tmp = dir.path().join("m.tmp");
         std::fs::write(&tmp, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
         std::fs::rename(&tmp, &file).unwrap();
-        let renewed = model_of(&config, None).unwrap();
+        let renewed = cached_model(&config, None).unwrap();
         assert!(!Arc::ptr_eq(&first, &renewed), "a rewritten file is read again");
         assert_eq!(first.kind(), renewed.kind());
     }
@@ -112,23 +112,23 @@ mod tests {
         let file = dir.path().join("bad.gpr.json");
         std::fs::write(&file, b"{\"format\": \"exo-gpr-model\"").unwrap();
         let config = config_with_model(dir.path(), "bad.gpr.json");
-        let e = model_of(&config, None).unwrap_err().to_string();
+        let e = cached_model(&config, None).unwrap_err().to_string();
         assert!(e.contains("bad.gpr.json"), "{e}");
-        assert_eq!(model_of(&config, None).unwrap_err().to_string(), e);
+        assert_eq!(cached_model(&config, None).unwrap_err().to_string(), e);
         // Mended in place: now it reads.
         std::fs::write(&file, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
-        model_of(&config, None).unwrap();
+        cached_model(&config, None).unwrap();
         // A missing file is the reader's error, naming the file.
         let missing = config_with_model(dir.path(), "missing.gpr.json");
-        let e = model_of(&missing, None).unwrap_err().to_string();
+        let e = cached_model(&missing, None).unwrap_err().to_string();
         assert!(e.contains("missing.gpr.json"), "{e}");
     }
 
     #[test]
     fn the_bundled_text_is_read_once() {
         let config = Config::bundled_default().unwrap();
-        let a = model_of(&config, Some(exo_runtime::DEFAULT_GPR_MODEL)).unwrap();
-        let b = model_of(&config, Some(exo_runtime::DEFAULT_GPR_MODEL)).unwrap();
+        let a = cached_model(&config, Some(exo_runtime::DEFAULT_GPR_MODEL)).unwrap();
+        let b = cached_model(&config, Some(exo_runtime::DEFAULT_GPR_MODEL)).unwrap();
         assert!(Arc::ptr_eq(&a, &b));
     }
 }

@@ -436,7 +436,7 @@ pub fn run_trial_of(
     let mut emg_time_ns: Vec<u64> = Vec::with_capacity(emg_raw.capacity());
     let subject = config.sim.as_ref().map(|s| s.subject_spec());
     let embedded_model = if model.gpr_model.is_none() { base.embedded_model } else { None };
-    let gpr_model = crate::model_cache::model_of(&config, embedded_model)
+    let gpr_model = crate::model_cache::cached_model(&config, embedded_model)
         .map_err(|e| ExperimentError::Run { trial: describe(spec), reason: e.to_string() })?;
     let options = RunOptions {
         pace: Some(Pace::Fast),
