@@ -14,6 +14,9 @@ fi
 echo "== installing test requirements"
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r requirements-test.txt
 
+# A one-off build gains nothing from incremental compilation, whose caches take gigabytes.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+
 echo "== cargo test (workspace)"
 cargo test --workspace --locked
 
