@@ -46,13 +46,22 @@ pub(crate) fn cached_model(config: &Config, embedded: Option<&'static str>) -> R
             }
         }
     };
+    remembered(source, || exo_runtime::load_gpr(config, embedded))
+}
+
+/// The model remembered under `source`, or the one `read` gives, remembered unless its file
+/// changed while it was read.
+fn remembered(
+    source: Source,
+    read: impl FnOnce() -> Result<AnyModel, ControllerError>,
+) -> Result<Arc<AnyModel>, ControllerError> {
     // Held while reading: workers that start together wait for one read instead of each
     // doing it.
     let mut models = MODELS.lock().unwrap_or_else(PoisonError::into_inner);
     if let Some((_, model)) = models.iter().find(|(s, _)| *s == source) {
         return Ok(Arc::clone(model));
     }
-    let model = Arc::new(exo_runtime::load_gpr(config, embedded)?);
+    let model = Arc::new(read()?);
     // A file that changed while it was read is used once, not remembered under either name.
     if let Source::File { path, .. } = &source
         && std::fs::metadata(path).ok().map(|meta| file_source(path.clone(), &meta)) != Some(source.clone())
@@ -122,6 +131,31 @@ mod tests {
         let missing = config_with_model(dir.path(), "missing.gpr.json");
         let e = cached_model(&missing, None).unwrap_err().to_string();
         assert!(e.contains("missing.gpr.json"), "{e}");
+    }
+
+    #[test]
+    fn a_file_replaced_while_it_is_read_is_used_once_and_not_remembered() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("m.gpr.json");
+        std::fs::write(&file, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
+        let config = config_with_model(dir.path(), "m.gpr.json");
+        let resolved = config.resolve(&config.subject.gpr_model);
+        let before = file_source(resolved.clone(), &std::fs::metadata(&resolved).unwrap());
+        let tmp = dir.path().join("m.tmp");
+        let used = remembered(before.clone(), || {
+            let model = exo_runtime::load_gpr(&config, None);
+            // Retrained meanwhile: a new file renamed over the one being read.
+            std::fs::write(&tmp, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
+            std::fs::rename(&tmp, &file).unwrap();
+            model
+        })
+        .unwrap();
+        let models = MODELS.lock().unwrap_or_else(PoisonError::into_inner);
+        assert!(models.iter().all(|(s, _)| *s != before), "the model of the replaced file is not remembered");
+        drop(models);
+        let next = cached_model(&config, None).unwrap();
+        assert!(!Arc::ptr_eq(&used, &next), "the next trial reads the new file");
+        assert!(Arc::ptr_eq(&next, &cached_model(&config, None).unwrap()), "and remembers it");
     }
 
     #[test]
