@@ -24,6 +24,7 @@
 pub mod actuator;
 pub mod arm;
 pub mod body;
+pub mod decimal;
 pub mod faults;
 pub mod motion;
 mod ports;

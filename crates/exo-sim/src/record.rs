@@ -153,6 +153,20 @@ impl Csv {
         self.out.write_all(self.line.as_bytes()).map_err(|source| RecordError::Io { path: self.path.clone(), source })
     }
 
+    /// A line of numbers, each `(value, decimals)` written as `{value:.decimals$}` writes it.
+    fn numbers(&mut self, fields: &[(f64, usize)]) -> Result<(), RecordError> {
+        self.line.clear();
+        for (i, &(value, decimals)) in fields.iter().enumerate() {
+            if i > 0 {
+                self.line.push(',');
+            }
+            crate::decimal::push_fixed(&mut self.line, value, decimals);
+        }
+        self.line.push('\n');
+        self.bytes += self.line.len() as u64;
+        self.out.write_all(self.line.as_bytes()).map_err(|source| RecordError::Io { path: self.path.clone(), source })
+    }
+
     fn finish(mut self) -> Result<u64, RecordError> {
         self.out.flush().map_err(|source| RecordError::Io { path: self.path.clone(), source })?;
         Ok(self.bytes)
@@ -281,7 +295,7 @@ fn mvc_and_rest_trials(subject: &SubjectSpec, folder: &Path, seed: u64) -> Resul
     let trials = MvcTrials::of(subject, seed)?;
     let mut mvc = Csv::create(folder, "MVC_emg.csv", "t,emg")?;
     for (k, x) in trials.samples.iter().enumerate() {
-        mvc.line(format_args!("{:.3},{:.1}", k as f64 * DT, x))?;
+        mvc.numbers(&[(k as f64 * DT, 3), (*x, 1)])?;
     }
     Ok((mvc.finish()?, trials))
 }
@@ -322,20 +336,23 @@ pub fn record(
             let step = (time / DT).round() as u64;
             let sensed = if step.is_multiple_of(u64::from(KNEE_DIVISOR)) { sensing.sense() } else { None };
             let truth = *sim.step()?;
-            emg.line(format_args!("{:.3},{:.1}", truth.time, truth.emg_uv))?;
+            emg.numbers(&[(truth.time, 3), (truth.emg_uv, 1)])?;
             n_emg += 1;
             let first_emg = *first_emg.get_or_insert(truth.time);
             if truth.sensors_sampled
                 && let Some(t) = &mut truth_csv
             {
-                t.line(format_args!(
-                    "{:.3},{:.5},{:.5},{:.5},{:.3}",
-                    truth.time, truth.activation, truth.fatigue, truth.body.knee.flexion, truth.body.knee.tau_kf
-                ))?;
+                t.numbers(&[
+                    (truth.time, 3),
+                    (truth.activation, 5),
+                    (truth.fatigue, 5),
+                    (truth.body.knee.flexion, 5),
+                    (truth.body.knee.tau_kf, 3),
+                ])?;
             }
             // Knee samples lie within the EMG's time span.
             if let Some(k) = sensed.filter(|_| time >= first_emg) {
-                knee.line(format_args!("{:.3},{:.5},{:.3},{:.3}", time, k.flexion, k.tau_kf, k.tau_hat))?;
+                knee.numbers(&[(time, 3), (k.flexion, 5), (k.tau_kf, 3), (k.tau_hat, 3)])?;
                 n_knee += 1;
             }
         }
@@ -718,7 +735,7 @@ pub fn record_endurance(
             let v = fatigue.step(activation, DT).unwrap_or(fatigue.v());
             let x = synth.sample(activation);
             shown = display.step(x);
-            emg_csv.line(format_args!("{:.3},{:.1}", t, x))?;
+            emg_csv.numbers(&[(t, 3), (x, 1)])?;
             emg_t.push(t);
             emg_x.push((x * 10.0).round() / 10.0);
             if k.is_multiple_of(u64::from(KNEE_DIVISOR)) {
@@ -726,9 +743,9 @@ pub fn record_endurance(
                 // A dynamometer's torque noise (about 0.2 N m) and a fixed, slightly noisy angle.
                 let measured = tau + 0.2 * sensor_rng.normal();
                 let angle = theta + 0.002 * sensor_rng.normal();
-                knee_csv.line(format_args!("{:.3},{:.5},{:.3},{:.3}", t, angle, measured, measured))?;
+                knee_csv.numbers(&[(t, 3), (angle, 5), (measured, 3), (measured, 3)])?;
                 if let Some(c) = &mut truth_csv {
-                    c.line(format_args!("{:.3},{:.5},{:.5},{:.5}", t, activation, v, drive))?;
+                    c.numbers(&[(t, 3), (activation, 5), (v, 5), (drive, 5)])?;
                 }
             }
             if released_at.is_none() && since >= ENDURANCE_RAMP_S {
