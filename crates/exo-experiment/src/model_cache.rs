@@ -97,19 +97,30 @@ mod tests {
         Config::from_toml_str(&text, dir).unwrap()
     }
 
-    #[test]
-    fn a_file_is_read_once_until_it_is_written_again() {
+    /// A folder holding the bundled model as `m.gpr.json`, that file, and a config naming it.
+    fn model_in_a_folder() -> (tempfile::TempDir, std::path::PathBuf, Config) {
         let dir = tempfile::tempdir().unwrap();
         let file = dir.path().join("m.gpr.json");
         std::fs::write(&file, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
         let config = config_with_model(dir.path(), "m.gpr.json");
+        (dir, file, config)
+    }
+
+    /// Writes the model again as exo writes models: a new file renamed over the old, which a
+    /// cache must read afresh.
+    fn rewrite(file: &std::path::Path) {
+        let tmp = file.with_extension("tmp");
+        std::fs::write(&tmp, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
+        std::fs::rename(&tmp, file).unwrap();
+    }
+
+    #[test]
+    fn a_file_is_read_once_until_it_is_written_again() {
+        let (_dir, file, config) = model_in_a_folder();
         let first = cached_model(&config, None).unwrap();
         let again = cached_model(&config, None).unwrap();
         assert!(Arc::ptr_eq(&first, &again), "the unchanged file is not read again");
-        // Rewritten as exo writes models (a new file renamed over the old): read afresh.
-        let tmp = dir.path().join("m.tmp");
-        std::fs::write(&tmp, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
-        std::fs::rename(&tmp, &file).unwrap();
+        rewrite(&file);
         let renewed = cached_model(&config, None).unwrap();
         assert!(!Arc::ptr_eq(&first, &renewed), "a rewritten file is read again");
         assert_eq!(first.kind(), renewed.kind());
@@ -135,18 +146,13 @@ mod tests {
 
     #[test]
     fn a_file_replaced_while_it_is_read_is_used_once_and_not_remembered() {
-        let dir = tempfile::tempdir().unwrap();
-        let file = dir.path().join("m.gpr.json");
-        std::fs::write(&file, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
-        let config = config_with_model(dir.path(), "m.gpr.json");
+        let (_dir, file, config) = model_in_a_folder();
         let resolved = config.resolve(&config.subject.gpr_model);
         let before = file_source(resolved.clone(), &std::fs::metadata(&resolved).unwrap());
-        let tmp = dir.path().join("m.tmp");
         let used = remembered(before.clone(), || {
             let model = exo_runtime::load_gpr(&config, None);
-            // Retrained meanwhile: a new file renamed over the one being read.
-            std::fs::write(&tmp, exo_runtime::DEFAULT_GPR_MODEL).unwrap();
-            std::fs::rename(&tmp, &file).unwrap();
+            // Retrained meanwhile.
+            rewrite(&file);
             model
         })
         .unwrap();
