@@ -148,9 +148,7 @@ impl Csv {
             path: self.path.clone(),
             source: std::io::Error::other("formatting failed"),
         })?;
-        self.line.push('\n');
-        self.bytes += self.line.len() as u64;
-        self.out.write_all(self.line.as_bytes()).map_err(|source| RecordError::Io { path: self.path.clone(), source })
+        self.end_line()
     }
 
     /// A line of numbers, each `(value, decimals)` written as `{value:.decimals$}` writes it.
@@ -162,6 +160,11 @@ impl Csv {
             }
             crate::decimal::push_fixed(&mut self.line, value, decimals);
         }
+        self.end_line()
+    }
+
+    /// Ends the line being formatted and writes it.
+    fn end_line(&mut self) -> Result<(), RecordError> {
         self.line.push('\n');
         self.bytes += self.line.len() as u64;
         self.out.write_all(self.line.as_bytes()).map_err(|source| RecordError::Io { path: self.path.clone(), source })
